@@ -1,0 +1,1 @@
+"""Process models: milling forces (model and identification) and bonnet polishing geometry."""
