@@ -1,0 +1,179 @@
+"""Inverse kinematics: closed form for spherical-wrist MDH robots, numeric fallback otherwise.
+
+The closed form covers the industrial pattern both built-in robots share (SPEC §1):
+alpha = (0, -90, 0, -90, +90, -90) deg, a_0 = a_4 = a_5 = 0, d_2 = d_3 = d_5 = 0. It returns up to
+eight branches (shoulder front/back x elbow up/down x wrist flip), vectorised over many targets,
+and then every ±2π twin of joints whose range spans 360° or more. Every candidate is verified
+with the CasADi forward kinematics (the single source of truth) before it is returned.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from .errors import ModelError
+
+TWO_PI = 2.0 * np.pi
+_PATTERN_ALPHA = np.radians([0.0, -90.0, 0.0, -90.0, 90.0, -90.0])
+
+
+def has_closed_form(robot) -> bool:
+    mdh = robot.mdh
+    return bool(np.allclose(mdh[:, 1], _PATTERN_ALPHA, atol=1e-12)
+                and abs(mdh[0, 0]) < 1e-12 and abs(mdh[4, 0]) < 1e-12 and abs(mdh[5, 0]) < 1e-12
+                and abs(mdh[1, 2]) < 1e-12 and abs(mdh[2, 2]) < 1e-12 and abs(mdh[4, 2]) < 1e-12)
+
+
+def _wrap(angle):
+    """Wrap to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - angle, TWO_PI)
+
+
+def _rz(theta):
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def _rx_const(alpha):
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def flange_targets(robot, T_tcp: np.ndarray) -> np.ndarray:
+    """Base→flange poses for base→TCP poses ``T_tcp`` (..., 4, 4)."""
+    if robot.tool is None:
+        return T_tcp
+    return T_tcp @ np.linalg.inv(robot.tool.T_flange_tcp)
+
+
+def closed_form_branches(robot, T_flange: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The eight analytic branches for flange poses ``T_flange`` (N, 4, 4).
+
+    Returns ``q`` (N, 8, 6) rad with joints wrapped to (-pi, pi], and ``ok`` (N, 8): the branch
+    exists (the wrist centre is reachable). Joint limits are not applied here.
+    """
+    T = np.asarray(T_flange, dtype=float).reshape(-1, 4, 4)
+    n = T.shape[0]
+    a = robot.mdh[:, 0]
+    d = robot.mdh[:, 2]
+    off = robot.mdh[:, 3]
+    a1, a2, a3 = a[1], a[2], a[3]
+    d1, d4, d6 = d[0], d[3], d[5]
+    wrist = T[:, :3, 3] - d6 * T[:, :3, 2]
+    wx, wy, wz = wrist[:, 0], wrist[:, 1], wrist[:, 2]
+
+    theta = np.zeros((n, 8, 6))
+    ok = np.ones((n, 8), dtype=bool)
+    rho = np.hypot(a3, d4)
+    phi = np.arctan2(d4, a3)
+    base_angle = np.arctan2(wy, wx)
+    for shoulder in range(2):
+        th1 = base_angle + shoulder * np.pi
+        X = np.cos(th1) * wx + np.sin(th1) * wy - a1
+        Z = d1 - wz
+        K = (X ** 2 + Z ** 2 - a2 ** 2 - a3 ** 2 - d4 ** 2) / (2.0 * a2)
+        ratio = K / rho
+        reach = np.abs(ratio) <= 1.0 + 1e-12
+        acos = np.arccos(np.clip(ratio, -1.0, 1.0))
+        for elbow in range(2):
+            th3 = -phi + (acos if elbow == 0 else -acos)
+            vx = a2 + a3 * np.cos(th3) - d4 * np.sin(th3)
+            vy = a3 * np.sin(th3) + d4 * np.cos(th3)
+            th2 = np.arctan2(Z, X) - np.arctan2(vy, vx)
+            # Rotation of frame 3 in the base frame.
+            R03 = _rz(th1) @ _rx_const(robot.mdh[1, 1]) @ _rz(th2) @ _rx_const(robot.mdh[2, 1]) @ _rz(th3)
+            M = np.swapaxes(R03 @ _rx_const(robot.mdh[3, 1]), -1, -2) @ T[:, :3, :3]
+            # M = Rz(th4) Ry(b) Rz(th6), b = -sigma * th5 with sigma = sign(sin alpha_4) = +1 here.
+            cb = np.clip(M[:, 2, 2], -1.0, 1.0)
+            sb_abs = np.sqrt(np.maximum(0.0, 1.0 - cb ** 2))
+            for flip in range(2):
+                sb = sb_abs if flip == 0 else -sb_abs
+                b = np.arctan2(sb, cb)
+                singular = sb_abs < 1e-10
+                safe = np.where(singular, 1.0, sb)
+                th4 = np.where(singular, 0.0, np.arctan2(M[:, 1, 2] / safe, M[:, 0, 2] / safe))
+                th6 = np.where(singular, np.arctan2(M[:, 1, 0], M[:, 0, 0]) - th4,
+                               np.arctan2(M[:, 2, 1] / safe, -M[:, 2, 0] / safe))
+                th5 = -b
+                k = shoulder * 4 + elbow * 2 + flip
+                theta[:, k] = np.stack([th1, th2, th3, th4, th5, th6], axis=-1)
+                ok[:, k] = reach
+    q = _wrap(theta - off)
+    return q, ok
+
+
+def expand_twins(q: np.ndarray, limits: np.ndarray) -> list[np.ndarray]:
+    """All ``q + 2πk`` variants of one configuration (6,) that lie within ``limits`` (6, 2)."""
+    options = []
+    for j in range(6):
+        lo, hi = limits[j]
+        base = q[j]
+        kmin = int(np.ceil((lo - base) / TWO_PI - 1e-12))
+        kmax = int(np.floor((hi - base) / TWO_PI + 1e-12))
+        values = [base + TWO_PI * k for k in range(kmin, kmax + 1)]
+        if not values:
+            return []
+        options.append(values)
+    return [np.array(combo) for combo in itertools.product(*options)]
+
+
+def twin_offsets(limits: np.ndarray) -> np.ndarray:
+    """(K, 6) offsets (multiples of 2π) that can map a wrapped angle to another in-range twin."""
+    per_joint = []
+    for lo, hi in limits:
+        span = hi - lo
+        kmax = int(np.ceil(span / TWO_PI)) if span >= TWO_PI - 1e-12 else 0
+        per_joint.append([TWO_PI * k for k in range(-kmax, kmax + 1)])
+    return np.array(list(itertools.product(*per_joint)))
+
+
+def pose_error(robot, q: np.ndarray, T_tcp: np.ndarray) -> np.ndarray:
+    """Max position error (m) and rotation error (Frobenius-like, rad) per row of q (N, 6)."""
+    q = np.atleast_2d(q)
+    flat = np.array(robot.functions.tcp_pose_flat(q.T)).T.reshape(-1, 4, 3)  # columns R0,R1,R2,p
+    R = np.swapaxes(flat[:, :3, :], -1, -2)
+    p = flat[:, 3, :]
+    T_tcp = np.broadcast_to(T_tcp, (q.shape[0], 4, 4))
+    dp = np.linalg.norm(p - T_tcp[:, :3, 3], axis=-1)
+    dR = np.max(np.abs(R - T_tcp[:, :3, :3]), axis=(-1, -2))
+    return np.maximum(dp, dR)
+
+
+def inverse_kinematics(robot, T_tcp, *, tol: float = 1e-9) -> list[np.ndarray]:
+    """Every configuration within ``robot.joint_limits`` that reaches ``T_tcp`` (4x4, base→TCP).
+
+    Sorted for determinism (by branch, then twin). The pose error of every answer is below
+    ``max(tol, 1e-7)`` (m, and rotation-matrix entries).
+    """
+    T_tcp = np.asarray(T_tcp, dtype=float)
+    if T_tcp.shape != (4, 4) or not np.all(np.isfinite(T_tcp)):
+        raise ModelError(f"ik: expected a finite 4x4 pose, got shape {T_tcp.shape}")
+    if not has_closed_form(robot):
+        from .ik_numeric import numeric_ik
+
+        return numeric_ik(robot, T_tcp)
+    T_flange = flange_targets(robot, T_tcp)
+    branches, ok = closed_form_branches(robot, T_flange[None])
+    candidates = []
+    for k in range(8):
+        if ok[0, k]:
+            candidates.extend(expand_twins(branches[0, k], robot.joint_limits))
+    if not candidates:
+        return []
+    Q = np.array(candidates)
+    err = pose_error(robot, Q, T_tcp)
+    good = Q[err <= max(tol, 1e-7)]
+    return _unique_rows(good)
+
+
+def _unique_rows(Q: np.ndarray, tol: float = 1e-9) -> list[np.ndarray]:
+    out: list[np.ndarray] = []
+    for q in Q:
+        if not any(np.max(np.abs(q - other)) < tol for other in out):
+            out.append(q)
+    return out

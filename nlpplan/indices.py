@@ -1,0 +1,323 @@
+"""Stiffness, compliance and posture indices (SPEC §3), as CasADi expressions first.
+
+Each index has an *expression builder* (``*_expr``) that works on CasADi symbols; the planners
+put those expressions into their NLPs, and the numeric functions below evaluate the very same
+expressions through ``casadi.Function`` objects cached per robot. There is no second numpy copy.
+
+Units: compliance m/N, stiffness N/m, lengths m, forces N, angles rad.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from .errors import ModelError
+from .kinematics import JOINT_COUNT
+
+# ------------------------------------------------------------------------------------------------
+# Expression builders
+# ------------------------------------------------------------------------------------------------
+
+
+def translational_block(C):
+    """``c_fd``: the force→linear-displacement block of a 6x6 compliance (m/N)."""
+    return C[0:3, 0:3]
+
+
+def normal_compliance_expr(c_fd, n):
+    """``n^T c_fd n`` (m/N): displacement along ``n`` per unit force along ``n``."""
+    return ca.dot(n, ca.mtimes(c_fd, n))
+
+
+def directional_compliance_expr(c_fd, e):
+    """Radius of the displacement ellipsoid ``{c_fd u : |u| = 1}`` along unit ``e`` (m/N).
+
+    ``oeo(e) = 1 / sqrt(e^T (c_fd c_fd^T)^-1 e) = 1 / |c_fd^-1 e|`` (seed 001 §3.2, with λ read as
+    the semi-axis, i.e. a singular value of ``c_fd``).
+    """
+    w = ca.solve(c_fd, e)
+    return 1.0 / ca.sqrt(ca.dot(w, w))
+
+
+NORMAL_STIFFNESS_VARIANTS = ("k_n", "inverse_displacement", "ellipsoid")
+
+
+def normal_stiffness_expr(c_fd, n, variant: str = "k_n"):
+    """Stiffness along the unit normal ``n`` (N/m) under one of seed 000's plausible readings.
+
+    * ``k_n`` (default): ``1 / (n^T c_fd n)``, the force along n per unit displacement along n.
+    * ``inverse_displacement``: ``1 / |c_fd n|``.
+    * ``ellipsoid``: ``1 / oeo(n)``, the inverse radius of the displacement ellipsoid along n.
+    """
+    if variant == "k_n":
+        return 1.0 / normal_compliance_expr(c_fd, n)
+    if variant == "inverse_displacement":
+        d = ca.mtimes(c_fd, n)
+        return 1.0 / ca.sqrt(ca.dot(d, d))
+    if variant == "ellipsoid":
+        return 1.0 / directional_compliance_expr(c_fd, n)
+    raise ModelError(f"normal stiffness variant: expected one of {NORMAL_STIFFNESS_VARIANTS}, "
+                     f"got {variant!r}")
+
+
+def csf_expr(c_fd, axial, normal, force_axial, force_normal, weight_axial=1.0, weight_normal=1.0,
+             feed=None, force_feed=0.0, weight_feed=0.0):
+    """Seed 001's comprehensive index ``C_sf = oeo(a)|F_axial| + oeo(s)|F_normal|`` (m).
+
+    ``axial`` is the cutter axis, ``normal`` the in-plane normal to the feed; an optional feed
+    term (weight 0 by default) makes the index configurable.
+    """
+    value = (weight_axial * directional_compliance_expr(c_fd, axial) * ca.fabs(force_axial)
+             + weight_normal * directional_compliance_expr(c_fd, normal) * ca.fabs(force_normal))
+    if feed is not None and weight_feed:
+        value = value + weight_feed * directional_compliance_expr(c_fd, feed) * ca.fabs(force_feed)
+    return value
+
+
+def deflection_expr(c_fd, force):
+    """Predicted TCP deflection ``c_fd F`` (m) under the force ``F`` (N, base frame)."""
+    return ca.mtimes(c_fd, force)
+
+
+def joint_limit_index_expr(q, limits: np.ndarray):
+    """Seed 001's ``L_a = (1/6) Σ (qmax−qmin)^2/8 (1/(q−qmin)^2 + 1/(qmax−q)^2)``; 1 at mid-range."""
+    total = 0
+    for i in range(JOINT_COUNT):
+        lo, hi = float(limits[i, 0]), float(limits[i, 1])
+        span2 = (hi - lo) ** 2
+        total = total + span2 / 8.0 * (1.0 / (q[i] - lo) ** 2 + 1.0 / (hi - q[i]) ** 2)
+    return total / JOINT_COUNT
+
+
+def _compound_minors(A, size: int):
+    """All ``k x k`` minors of the square matrix ``A`` for k = 1..size, keyed by (rows, cols).
+
+    Built bottom-up by Laplace expansion along the last row, so each minor is a short sum of
+    products of entries: accurate near singular matrices, unlike determinants recovered from
+    traces of matrix powers.
+    """
+    import itertools
+
+    n = A.shape[0]
+    minors = {((r,), (c,)): A[r, c] for r in range(n) for c in range(n)}
+    for k in range(2, size + 1):
+        nxt = {}
+        for rows in itertools.combinations(range(n), k):
+            head, last = rows[:-1], rows[-1]
+            for cols in itertools.combinations(range(n), k):
+                total = 0
+                for t, c in enumerate(cols):
+                    sign = 1 if (k - 1 + t) % 2 == 0 else -1
+                    total = total + sign * A[last, c] * minors[(head, cols[:t] + cols[t + 1:])]
+                nxt[(rows, cols)] = total
+        minors = nxt
+    return minors
+
+
+def singularity_index_expr(J, length: float = 1.0):
+    """Seed 001's ``L_b`` with the square root it lost (SPEC §3), singularity-safe.
+
+    ``J_N = blkdiag(I/L, I) J``, ``M = J_N J_N^T``; ``L_b = 6/sqrt(tr M · tr M^-1)``
+    ``= 6 sqrt(det M / (tr M · tr adj M))`` ∈ (0, 1]. With ``det M = det(J_N)^2`` and
+    ``tr adj M = |adj J_N|_F^2`` (Cauchy–Binet) it is evaluated from the 5x5 minors of ``J_N``,
+    so it tends to 0 (not NaN) at a singular pose and stays accurate close to one.
+    """
+    if not length > 0:
+        raise ModelError(f"singularity index: characteristic length must be > 0 m, got {length}")
+    scale = ca.diag(ca.DM([1.0 / length] * 3 + [1.0] * 3))
+    JN = ca.mtimes(scale, J)
+    minors5 = _compound_minors(JN, 5)
+    full = tuple(range(6))
+    det_jn = 0
+    for c in range(6):
+        sign = 1 if (5 + c) % 2 == 0 else -1
+        det_jn = det_jn + sign * JN[5, c] * minors5[(full[:5], full[:c] + full[c + 1:])]
+    adj_sq = 0
+    for value in minors5.values():
+        adj_sq = adj_sq + value * value
+    tr_m = ca.sumsqr(JN)
+    return 6.0 * ca.fabs(det_jn) / ca.sqrt(ca.fmax(tr_m * adj_sq, 1e-300))
+
+
+# ------------------------------------------------------------------------------------------------
+# Numeric evaluation: the same expressions through cached casadi.Functions
+# ------------------------------------------------------------------------------------------------
+
+
+def _cached(robot, key: tuple, build: Callable[[], ca.Function]) -> ca.Function:
+    cache = robot.functions.__dict__.setdefault("_index_cache", {})
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
+
+
+def _pose_symbols(robot):
+    return robot.functions.pose
+
+
+def _evaluate(function: ca.Function, q, *vectors) -> np.ndarray:
+    """Evaluate ``function(q, v1, ...)`` for one q (6,) or a batch (N, 6); vectors broadcast."""
+    q = np.asarray(q, dtype=float)
+    single = q.ndim == 1
+    Q = np.atleast_2d(q)
+    if Q.shape[1] != JOINT_COUNT:
+        raise ModelError(f"expected joint angles of shape (6,) or (N, 6), got {q.shape}")
+    n = Q.shape[0]
+    args = [Q.T]
+    for v in vectors:
+        v = np.asarray(v, dtype=float)
+        V = np.broadcast_to(np.atleast_2d(v), (n, v.shape[-1]))
+        args.append(V.T)
+    out = function.map(n, "serial")(*args) if n > 1 else function(*args)
+    out = np.array(out).reshape(-1, n).T if n > 1 else np.array(out).reshape(1, -1)
+    return out[0] if single else out
+
+
+def _unit(v, name: str) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    if v.shape[-1] != 3 or np.any(~np.isfinite(norm)) or np.any(norm < 1e-12):
+        raise ModelError(f"{name}: expected a non-zero finite 3-vector, got {v.tolist()}")
+    return v / norm
+
+
+def normal_stiffness(robot, q, n, variant: str = "k_n", at: str = "tcp"):
+    """Stiffness along the unit normal ``n`` (N/m) at configuration(s) ``q``."""
+    if variant not in NORMAL_STIFFNESS_VARIANTS:
+        raise ModelError(f"normal stiffness variant: expected one of {NORMAL_STIFFNESS_VARIANTS}, "
+                         f"got {variant!r}")
+
+    def build():
+        pose = _pose_symbols(robot)
+        nn = ca.SX.sym("n", 3)
+        expr = normal_stiffness_expr(translational_block(pose.compliance(at)), nn, variant)
+        return ca.Function(f"normal_stiffness_{variant}", [pose.q, nn], [expr], ["q", "n"], ["k"])
+
+    f = _cached(robot, ("normal_stiffness", variant, at), build)
+    return _scalar(_evaluate(f, q, _unit(n, "n")))
+
+
+def directional_compliance(robot, q, e, at: str = "tcp"):
+    """Displacement-ellipsoid radius ``oeo(e)`` along unit ``e`` (m/N)."""
+
+    def build():
+        pose = _pose_symbols(robot)
+        ee = ca.SX.sym("e", 3)
+        expr = directional_compliance_expr(translational_block(pose.compliance(at)), ee)
+        return ca.Function("directional_compliance", [pose.q, ee], [expr], ["q", "e"], ["oeo"])
+
+    f = _cached(robot, ("directional_compliance", at), build)
+    return _scalar(_evaluate(f, q, _unit(e, "e")))
+
+
+def deflection(robot, q, force, at: str = "tcp"):
+    """Predicted translational deflection ``c_fd F`` (m), (3,) or (N, 3)."""
+
+    def build():
+        pose = _pose_symbols(robot)
+        F = ca.SX.sym("F", 3)
+        expr = deflection_expr(translational_block(pose.compliance(at)), F)
+        return ca.Function("deflection", [pose.q, F], [expr], ["q", "F"], ["delta"])
+
+    f = _cached(robot, ("deflection", at), build)
+    return _evaluate(f, q, np.asarray(force, dtype=float))
+
+
+def comprehensive_compliance(robot, q, axial, normal, force_axial, force_normal,
+                             weights=(1.0, 1.0), at: str = "tcp"):
+    """Seed 001's ``C_sf`` (m) for given directions and signed force components."""
+
+    def build():
+        pose = _pose_symbols(robot)
+        a, s, F = ca.SX.sym("a", 3), ca.SX.sym("s", 3), ca.SX.sym("F", 2)
+        w = ca.SX.sym("w", 2)
+        expr = csf_expr(translational_block(pose.compliance(at)), a, s, F[0], F[1], w[0], w[1])
+        return ca.Function("csf", [pose.q, a, s, F, w], [expr], ["q", "a", "s", "F", "w"], ["Csf"])
+
+    f = _cached(robot, ("csf", at), build)
+    F = np.stack(np.broadcast_arrays(np.asarray(force_axial, float), np.asarray(force_normal, float)), -1)
+    return _scalar(_evaluate(f, q, _unit(axial, "axial"), _unit(normal, "normal"), F,
+                             np.asarray(weights, dtype=float)))
+
+
+def joint_limit_index(robot, q):
+    """``L_a`` (dimensionless, ≥ 1, 1 at mid-range; inf at a limit)."""
+
+    def build():
+        q_sym = ca.SX.sym("q", JOINT_COUNT)
+        expr = joint_limit_index_expr(q_sym, robot.joint_limits)
+        return ca.Function("joint_limit_index", [q_sym], [expr], ["q"], ["La"])
+
+    f = _cached(robot, ("La",), build)
+    return _scalar(_evaluate(f, q))
+
+
+def singularity_index(robot, q, L: float = 1.0, at: str = "tcp"):
+    """``L_b ∈ [0, 1]`` (1/normalised Frobenius condition number of the Jacobian at ``at``)."""
+
+    def build():
+        pose = _pose_symbols(robot)
+        expr = singularity_index_expr(pose.jacobian(at), L)
+        return ca.Function("singularity_index", [pose.q], [expr], ["q"], ["Lb"])
+
+    f = _cached(robot, ("Lb", float(L), at), build)
+    return _scalar(_evaluate(f, q))
+
+
+def _scalar(value):
+    value = np.asarray(value)
+    if value.ndim == 1 and value.size == 1:
+        return float(value[0])
+    if value.ndim == 2 and value.shape[1] == 1:
+        return value[:, 0]
+    return value
+
+
+# ------------------------------------------------------------------------------------------------
+# Is the redundancy real? (SPEC §5)
+# ------------------------------------------------------------------------------------------------
+
+
+def redundancy_effect(robot, *, samples: int = 12, angle: float = 0.4, seed: int = 0) -> float:
+    """Largest relative change of the 6x6 TCP compliance when the TCP turns about the tool axis.
+
+    Samples seeded random configurations, turns the TCP pose by ``angle`` (rad) about its own
+    cutter axis, solves the IK (nearest branch) and compares compliances. Near 0 (< 1e-9) means
+    the declared redundancy cannot change any index built from J and the compliance.
+    Returns NaN when no sample could be turned within the joint limits.
+    """
+    if robot.tool is None:
+        axis = np.array([0.0, 0.0, 1.0])
+    else:
+        axis = robot.tool.axis
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    R_turn = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
+    turn = np.eye(4)
+    turn[:3, :3] = R_turn
+    worst = np.nan
+    rng_seed = seed
+    tried = 0
+    found = 0
+    while found < samples and tried < samples * 20:
+        q = robot.random_configurations(1, seed=rng_seed, margin=0.2)[0]
+        rng_seed += 1
+        tried += 1
+        T = robot.fk(q)
+        solutions = robot.ik(T @ turn)
+        if not solutions:
+            continue
+        q2 = min(solutions, key=lambda s: float(np.max(np.abs(s - q))))
+        C1, C2 = robot.compliance(q), robot.compliance(q2)
+        change = float(np.max(np.abs(C2 - C1)) / np.max(np.abs(C1)))
+        worst = change if np.isnan(worst) else max(worst, change)
+        found += 1
+    return worst
+
+
+def redundancy_is_effective(robot, **kwargs) -> bool:
+    """False when a rotation about the tool axis cannot change the compliance (SPEC §5)."""
+    effect = redundancy_effect(robot, **kwargs)
+    return bool(np.isnan(effect) or effect > 1e-9)

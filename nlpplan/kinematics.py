@@ -1,0 +1,173 @@
+"""Symbolic kinematics and compliance in CasADi: the single source of truth.
+
+Everything numeric in nlpplan (one configuration, batches, gradients inside IPOPT) evaluates the
+expressions built here. Conventions (SPEC §1–2):
+
+* Modified DH (Craig): ``T_{i-1,i} = RotX(alpha_{i-1}) TransX(a_{i-1}) RotZ(q_i + offset_i) TransZ(d_i)``.
+* Geometric Jacobian rows ``[v; omega]`` in the base frame, at a chosen point ``p``:
+  ``J_i = [z_i x (p - p_i); z_i]``.
+* Robot compliance ``C_r = J K^-1 J^T``; a series element at frame {d} adds
+  ``G R6 C_d R6^T G^T`` with ``G = [[I, -[r]x], [0, I]]``, ``r = p - p_d``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .robot import Robot
+
+JOINT_COUNT = 6
+
+
+def rot_x(angle) -> ca.SX:
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+
+
+def rot_z(angle) -> ca.SX:
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _homogeneous(R, p) -> ca.SX:
+    return ca.vertcat(ca.horzcat(R, p), ca.horzcat(0, 0, 0, 1))
+
+
+def mdh_link(a, alpha, d, theta) -> ca.SX:
+    """One MDH link transform ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)`` (4x4)."""
+    ca_, sa = np.cos(alpha), np.sin(alpha)
+    # Exact zeros for the +-90 deg twists keep the expressions small.
+    ca_ = 0.0 if abs(ca_) < 1e-15 else ca_
+    sa = 0.0 if abs(sa) < 1e-15 else sa
+    Rx = ca.DM([[1, 0, 0], [0, ca_, -sa], [0, sa, ca_]])
+    R = ca.mtimes(Rx, rot_z(theta))
+    p = ca.vertcat(a, 0, 0) + ca.mtimes(R, ca.DM([0, 0, d]))
+    return _homogeneous(R, p)
+
+
+def joint_frames(mdh: np.ndarray, q) -> list:
+    """Base-frame poses of frames 1..6 (each 4x4 SX). ``mdh`` rows: a, alpha, d, offset (SI)."""
+    frames = []
+    T = ca.SX.eye(4)
+    for i in range(JOINT_COUNT):
+        a, alpha, d, offset = (float(v) for v in mdh[i])
+        T = ca.mtimes(T, mdh_link(a, alpha, d, q[i] + offset))
+        frames.append(T)
+    return frames
+
+
+def skew(v) -> ca.SX:
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]),
+                      ca.horzcat(-v[1], v[0], 0))
+
+
+def geometric_jacobian(frames: list, point) -> ca.SX:
+    """6x6 geometric Jacobian (rows v; omega, base frame) of the point ``point`` (3,)."""
+    columns = []
+    for T in frames:
+        z = T[0:3, 2]
+        p = T[0:3, 3]
+        columns.append(ca.vertcat(ca.cross(z, point - p), z))
+    return ca.horzcat(*columns)
+
+
+def series_compliance(R_element, p_element, point, element_compliance: np.ndarray) -> ca.SX:
+    """Compliance of a series element at frame {d}, mapped to ``point`` in the base frame (6x6).
+
+    ``element_compliance`` is the diagonal (6,) in the element frame: 1/kx, 1/ky, 1/kz (m/N),
+    1/krx, 1/kry, 1/krz (rad/(N m)); zero means rigid.
+    """
+    r = point - p_element
+    G = ca.vertcat(ca.horzcat(ca.SX.eye(3), -skew(r)), ca.horzcat(ca.SX.zeros(3, 3), ca.SX.eye(3)))
+    R6 = ca.diagcat(R_element, R_element)
+    Cd = ca.diag(ca.DM(element_compliance))
+    GR = ca.mtimes(G, R6)
+    return ca.mtimes(ca.mtimes(GR, Cd), GR.T)
+
+
+@dataclass(frozen=True)
+class SymbolicPose:
+    """Symbolic expressions of one configuration ``q`` (an SX 6-vector)."""
+
+    q: ca.SX
+    frames: list  # frames 1..6, base frame, 4x4 each
+    T_flange: ca.SX
+    T_tcp: ca.SX
+    jacobian_tcp: ca.SX
+    jacobian_flange: ca.SX
+    compliance_tcp: ca.SX
+    compliance_flange: ca.SX
+
+    def jacobian(self, at: str = "tcp") -> ca.SX:
+        return self.jacobian_tcp if at == "tcp" else self.jacobian_flange
+
+    def compliance(self, at: str = "tcp") -> ca.SX:
+        return self.compliance_tcp if at == "tcp" else self.compliance_flange
+
+
+def symbolic_pose(robot: "Robot", q=None) -> SymbolicPose:
+    """Build every kinematic and compliance expression of ``robot`` at the symbol ``q``."""
+    if q is None:
+        q = ca.SX.sym("q", JOINT_COUNT)
+    frames = joint_frames(robot.mdh, q)
+    T_flange = frames[-1]
+    tool = robot.tool
+    T_ft = ca.DM(tool.T_flange_tcp) if tool is not None else ca.DM.eye(4)
+    T_tcp = ca.mtimes(T_flange, T_ft)
+    p_tcp, p_flange = T_tcp[0:3, 3], T_flange[0:3, 3]
+    J_tcp = geometric_jacobian(frames, p_tcp)
+    J_flange = geometric_jacobian(frames, p_flange)
+    K_inv = ca.diag(ca.DM(1.0 / robot.joint_stiffness))
+    C_tcp = ca.mtimes(ca.mtimes(J_tcp, K_inv), J_tcp.T)
+    C_flange = ca.mtimes(ca.mtimes(J_flange, K_inv), J_flange.T)
+    if tool is not None and tool.series is not None:
+        T_element = ca.mtimes(T_flange, ca.DM(tool.series.T_flange_element))
+        R_d, p_d = T_element[0:3, 0:3], T_element[0:3, 3]
+        compliance_d = tool.series.compliance_diagonal
+        C_tcp = C_tcp + series_compliance(R_d, p_d, p_tcp, compliance_d)
+        C_flange = C_flange + series_compliance(R_d, p_d, p_flange, compliance_d)
+    return SymbolicPose(q, frames, T_flange, T_tcp, J_tcp, J_flange, C_tcp, C_flange)
+
+
+class KinematicFunctions:
+    """Named ``casadi.Function`` s of one robot, built once and shared by every evaluation.
+
+    Inputs are ``q`` (6x1, rad). Each function has a batched twin through :meth:`batched`, which
+    maps it over the columns of a 6xN matrix (``Function.map``).
+    """
+
+    def __init__(self, robot: "Robot"):
+        pose = symbolic_pose(robot)
+        self.pose = pose
+        q = pose.q
+        stacked_frames = ca.horzcat(*pose.frames)  # 4 x 24
+        self.frames = ca.Function("frames", [q], [stacked_frames], ["q"], ["T_1to6"])
+        self.fk = ca.Function("fk", [q], [pose.T_tcp], ["q"], ["T_tcp"])
+        self.fk_flange = ca.Function("fk_flange", [q], [pose.T_flange], ["q"], ["T_flange"])
+        self.jacobian_tcp = ca.Function("jacobian", [q], [pose.jacobian_tcp], ["q"], ["J"])
+        self.jacobian_flange = ca.Function("jacobian_flange", [q], [pose.jacobian_flange], ["q"], ["J"])
+        self.compliance_tcp = ca.Function("compliance", [q], [pose.compliance_tcp], ["q"], ["C"])
+        self.compliance_flange = ca.Function("compliance_flange", [q], [pose.compliance_flange],
+                                             ["q"], ["C"])
+        # Position and axis of the TCP as flat vectors: what IK verification and batches need.
+        self.tcp_pose_flat = ca.Function("tcp_pose_flat", [q], [ca.reshape(pose.T_tcp[0:3, :], 12, 1)],
+                                         ["q"], ["Rp"])
+        self._batched: dict[tuple[str, int], ca.Function] = {}
+
+    def jacobian(self, at: str) -> ca.Function:
+        return self.jacobian_tcp if at == "tcp" else self.jacobian_flange
+
+    def compliance(self, at: str) -> ca.Function:
+        return self.compliance_tcp if at == "tcp" else self.compliance_flange
+
+    def batched(self, name: str, n: int) -> ca.Function:
+        """``getattr(self, name)`` mapped over ``n`` columns (cached)."""
+        key = (name, n)
+        if key not in self._batched:
+            self._batched[key] = getattr(self, name).map(n, "serial")
+        return self._batched[key]

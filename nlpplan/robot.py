@@ -1,0 +1,383 @@
+"""Robots, tools and series compliance elements (SI inside), and their TOML files.
+
+A :class:`Robot` is an immutable value: MDH rows, joint limits, joint stiffness, joint speed
+limits and an optional :class:`Tool`. Its kinematics and compliance are CasADi functions built
+once (:mod:`nlpplan.kinematics`) and evaluated for one configuration or a batch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import units
+from .config import Section, read_toml
+from .errors import ConfigError, ModelError
+from .kinematics import JOINT_COUNT, KinematicFunctions
+
+AXIS_NAMES = ("x", "y", "z")
+
+
+def _check_transform(T, name: str) -> np.ndarray:
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4):
+        raise ModelError(f"{name}: expected a 4x4 homogeneous matrix, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise ModelError(f"{name}: contains NaN or inf")
+    R = T[:3, :3]
+    err = np.max(np.abs(R.T @ R - np.eye(3)))
+    if err > 1e-6 or np.linalg.det(R) < 0:
+        raise ModelError(f"{name}: rotation part is not a proper rotation "
+                         f"(max |R^T R - I| = {err:.2e}, det = {np.linalg.det(R):.6f})")
+    if np.max(np.abs(T[3] - [0, 0, 0, 1])) > 1e-12:
+        raise ModelError(f"{name}: last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    return T
+
+
+@dataclass(frozen=True)
+class SeriesCompliance:
+    """A compliant element in series between flange and tool (e.g. seed 000's metal-rubber damper).
+
+    ``stiffness``: (kx, ky, kz, krx, kry, krz) in the element's own frame, N/m and N·m/rad;
+    ``float("inf")`` means rigid in that direction. ``T_flange_element``: 4x4 pose of the element
+    frame in the flange frame (m).
+    """
+
+    stiffness: tuple
+    T_flange_element: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self):
+        k = np.asarray(self.stiffness, dtype=float).reshape(-1)
+        if k.shape != (6,):
+            raise ModelError(f"SeriesCompliance: expected 6 stiffnesses (kx, ky, kz, krx, kry, krz), "
+                             f"got {k.size}")
+        if np.any(np.isnan(k)) or np.any(k <= 0):
+            raise ModelError(f"SeriesCompliance: stiffnesses must be > 0 (inf = rigid), got {k.tolist()}")
+        object.__setattr__(self, "stiffness", tuple(float(v) for v in k))
+        object.__setattr__(self, "T_flange_element",
+                           _check_transform(self.T_flange_element, "SeriesCompliance.T_flange_element"))
+
+    @property
+    def compliance_diagonal(self) -> np.ndarray:
+        """(6,) diagonal compliance in the element frame; 0 where rigid."""
+        k = np.asarray(self.stiffness)
+        return np.where(np.isinf(k), 0.0, 1.0 / k)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """Flange→TCP transform, the tool-frame axis that is the cutter/bonnet axis, a series element.
+
+    ``axis`` names the TCP-frame axis that points along the cutter/bonnet axis, from the tool tip
+    into the spindle. Build with :meth:`from_matrix` or :meth:`from_translation_rpy`.
+    """
+
+    T_flange_tcp: np.ndarray
+    axis_name: str = "z"
+    series: SeriesCompliance | None = None
+    name: str = "tool"
+
+    def __post_init__(self):
+        object.__setattr__(self, "T_flange_tcp", _check_transform(self.T_flange_tcp, "Tool.T_flange_tcp"))
+        if self.axis_name not in AXIS_NAMES:
+            raise ModelError(f"Tool.axis: expected one of 'x', 'y', 'z', got {self.axis_name!r}")
+
+    @classmethod
+    def from_matrix(cls, T_flange_tcp, axis: str = "z", series: SeriesCompliance | None = None,
+                    name: str = "tool") -> "Tool":
+        return cls(np.asarray(T_flange_tcp, dtype=float), axis, series, name)
+
+    @classmethod
+    def from_translation_rpy(cls, translation, rpy, axis: str = "z",
+                             series: SeriesCompliance | None = None, name: str = "tool") -> "Tool":
+        """Translation (m) and roll-pitch-yaw (rad, R = Rz(yaw) Ry(pitch) Rx(roll))."""
+        return cls(transform_from_rpy(translation, rpy), axis, series, name)
+
+    @property
+    def axis_index(self) -> int:
+        return AXIS_NAMES.index(self.axis_name)
+
+    @property
+    def axis(self) -> np.ndarray:
+        """(3,) unit cutter axis in the TCP frame."""
+        return np.eye(3)[self.axis_index]
+
+    @property
+    def axis_in_flange(self) -> np.ndarray:
+        return self.T_flange_tcp[:3, :3] @ self.axis
+
+
+def transform_from_rpy(translation, rpy) -> np.ndarray:
+    """4x4 from translation (3,) and roll, pitch, yaw (rad), R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    R = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                  [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                  [-sp, cp * sr, cp * cr]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.asarray(translation, dtype=float)
+    return T
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A 6-axis serial robot (SI units). Immutable: ``with_tool``/``with_joint_limits`` copy it.
+
+    ``mdh``: (6, 4) rows ``a_{i-1}`` (m), ``alpha_{i-1}`` (rad), ``d_i`` (m), ``offset_i`` (rad).
+    ``joint_limits``: (6, 2) rad. ``joint_stiffness``: (6,) N·m/rad. ``max_joint_speed``: (6,) rad/s.
+    """
+
+    name: str
+    mdh: np.ndarray
+    joint_limits: np.ndarray
+    joint_stiffness: np.ndarray
+    max_joint_speed: np.ndarray
+    tool: Tool | None = None
+    notes: str = ""
+
+    def __post_init__(self):
+        mdh = np.asarray(self.mdh, dtype=float)
+        if mdh.shape != (JOINT_COUNT, 4):
+            raise ModelError(f"robot {self.name}: MDH table must be 6 rows of (a, alpha, d, offset), "
+                             f"got shape {mdh.shape}")
+        limits = np.asarray(self.joint_limits, dtype=float)
+        if limits.shape != (JOINT_COUNT, 2):
+            raise ModelError(f"robot {self.name}: joint_limits must be (6, 2), got {limits.shape}")
+        bad = np.nonzero(~(limits[:, 0] < limits[:, 1]))[0]
+        if bad.size:
+            j = bad[0]
+            raise ModelError(f"robot {self.name}: joint {j + 1} limits need min < max, got "
+                             f"[{np.degrees(limits[j, 0]):g}, {np.degrees(limits[j, 1]):g}] deg")
+        k = np.asarray(self.joint_stiffness, dtype=float).reshape(-1)
+        if k.shape != (JOINT_COUNT,) or not np.all(np.isfinite(k)) or np.any(k <= 0):
+            raise ModelError(f"robot {self.name}: joint_stiffness must be 6 finite values > 0 N·m/rad, "
+                             f"got {k.tolist()}")
+        w = np.asarray(self.max_joint_speed, dtype=float).reshape(-1)
+        if w.shape != (JOINT_COUNT,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ModelError(f"robot {self.name}: max_joint_speed must be 6 finite values > 0 rad/s, "
+                             f"got {w.tolist()}")
+        for attr, value in (("mdh", mdh), ("joint_limits", limits), ("joint_stiffness", k),
+                            ("max_joint_speed", w)):
+            value.setflags(write=False)
+            object.__setattr__(self, attr, value)
+        object.__setattr__(self, "_functions", None)
+
+    # -- copies ----------------------------------------------------------------------------------
+    def with_tool(self, tool: Tool | None) -> "Robot":
+        return replace(self, tool=tool)
+
+    def with_joint_limits(self, limits) -> "Robot":
+        """A copy whose limits are the intersection with ``limits`` ((6, 2) rad, NaN = keep)."""
+        limits = np.asarray(limits, dtype=float)
+        new = np.array(self.joint_limits, copy=True)
+        lo, hi = limits[:, 0], limits[:, 1]
+        new[:, 0] = np.where(np.isnan(lo), new[:, 0], np.maximum(new[:, 0], lo))
+        new[:, 1] = np.where(np.isnan(hi), new[:, 1], np.minimum(new[:, 1], hi))
+        return replace(self, joint_limits=new)
+
+    def with_joint_stiffness(self, stiffness) -> "Robot":
+        return replace(self, joint_stiffness=np.asarray(stiffness, dtype=float))
+
+    # -- symbolic model --------------------------------------------------------------------------
+    @property
+    def functions(self) -> KinematicFunctions:
+        """The CasADi functions of this robot (built on first use, then shared)."""
+        if self._functions is None:
+            object.__setattr__(self, "_functions", KinematicFunctions(self))
+        return self._functions
+
+    # -- numeric evaluation (all through the CasADi functions) ------------------------------------
+    def fk(self, q) -> np.ndarray:
+        """4x4 base→TCP (the flange when there is no tool)."""
+        return np.array(self.functions.fk(_q(q)))
+
+    def fk_flange(self, q) -> np.ndarray:
+        return np.array(self.functions.fk_flange(_q(q)))
+
+    def joint_frames(self, q) -> np.ndarray:
+        """(6, 4, 4) base-frame poses of frames 1..6."""
+        stacked = np.array(self.functions.frames(_q(q)))
+        return stacked.reshape(4, JOINT_COUNT, 4).transpose(1, 0, 2)
+
+    def jacobian(self, q, at: str = "tcp") -> np.ndarray:
+        """6x6 geometric Jacobian, rows (v; omega), base frame, at the TCP (or ``at="flange"``)."""
+        return np.array(self.functions.jacobian(_at(at))(_q(q)))
+
+    def compliance(self, q, at: str = "tcp") -> np.ndarray:
+        """6x6 Cartesian compliance (robot joints + series element) at the TCP or the flange."""
+        return np.array(self.functions.compliance(_at(at))(_q(q)))
+
+    def ik(self, T_tcp, *, tol: float = 1e-9) -> list[np.ndarray]:
+        """Every joint solution (rad) reaching the base→TCP pose ``T_tcp`` within the limits.
+
+        Includes each IK branch and the ±2π twins of joints whose range exceeds 360°.
+        """
+        from .ik import inverse_kinematics
+
+        return inverse_kinematics(self, T_tcp, tol=tol)
+
+    def random_configurations(self, n: int, seed: int = 0, margin: float = 0.0) -> np.ndarray:
+        """(n, 6) uniformly random configurations within the limits (seeded)."""
+        rng = np.random.default_rng(seed)
+        lo = self.joint_limits[:, 0] + margin
+        hi = self.joint_limits[:, 1] - margin
+        return lo + (hi - lo) * rng.random((n, JOINT_COUNT))
+
+    def within_limits(self, q, tol: float = 0.0) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self.joint_limits[:, 0] - tol) & (q <= self.joint_limits[:, 1] + tol),
+                      axis=-1)
+
+    def __repr__(self) -> str:
+        tool = self.tool.name if self.tool else "none"
+        return f"Robot({self.name!r}, tool={tool!r})"
+
+
+def _q(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float).reshape(-1)
+    if q.shape != (JOINT_COUNT,):
+        raise ModelError(f"expected 6 joint angles (rad), got {q.size}")
+    return q
+
+
+def _at(at: str) -> str:
+    if at not in ("tcp", "flange"):
+        raise ModelError(f"at: expected 'tcp' or 'flange', got {at!r}")
+    return at
+
+
+# ---------------------------------------------------------------------------------------------
+# TOML files
+# ---------------------------------------------------------------------------------------------
+BUILTIN_ROBOTS = ("kuka_kr600_r2830", "abb_irb2600")
+
+
+def builtin_robot_path(name: str):
+    return resources.files("nlpplan") / "robots" / f"{name}.toml"
+
+
+def load_robot(name_or_path: str | Path) -> Robot:
+    """A built-in robot by name (see :data:`BUILTIN_ROBOTS`) or a robot TOML file."""
+    text = str(name_or_path)
+    if text in BUILTIN_ROBOTS:
+        with resources.as_file(builtin_robot_path(text)) as path:
+            return _robot_from_file(Path(path))
+    path = Path(text)
+    if path.suffix != ".toml" and not path.exists():
+        import difflib
+
+        hint = difflib.get_close_matches(text, BUILTIN_ROBOTS, n=1)
+        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+        raise ConfigError(f"unknown robot {text!r}{extra}; built-ins: {', '.join(BUILTIN_ROBOTS)}, "
+                          "or give a path to a robot .toml file")
+    return _robot_from_file(path)
+
+
+def _robot_from_file(path: Path) -> Robot:
+    data, source = read_toml(path)
+    root = Section(data, source)
+    robot = robot_from_section(root)
+    root.finish()
+    root.errors.raise_if_any()
+    return robot
+
+
+def robot_from_section(root: Section) -> Robot | None:
+    """Read a robot table (the whole robot file, or a ``[robot]`` table inline in a problem)."""
+    name = root.string("name")
+    notes = root.string("notes", required=False, default="")
+    kin = root.section("kinematics")
+    mdh = None
+    if kin is not None:
+        kin.string("convention", choices=["mdh"], required=False, default="mdh")
+        rows = kin.matrix("mdh", 4, rows=JOINT_COUNT)
+        kin.finish()
+        if rows is not None:
+            mdh = np.column_stack([units.mm_to_m(rows[:, 0]), units.deg_to_rad(rows[:, 1]),
+                                   units.mm_to_m(rows[:, 2]), units.deg_to_rad(rows[:, 3])])
+    joints = root.section("joints")
+    limits = stiffness = speeds = None
+    if joints is not None:
+        q_min = joints.numbers("q_min_deg", JOINT_COUNT, unit="deg")
+        q_max = joints.numbers("q_max_deg", JOINT_COUNT, unit="deg")
+        stiffness = joints.numbers("stiffness_Nm_per_rad", JOINT_COUNT, unit="N·m/rad", positive=True)
+        speeds = joints.numbers("max_speed_deg_per_s", JOINT_COUNT, unit="deg/s", positive=True)
+        joints.finish()
+        if q_min is not None and q_max is not None:
+            bad = np.nonzero(~(q_min < q_max))[0]
+            for j in bad:
+                joints.error("q_min_deg", f"joint {j + 1}: min {q_min[j]:g} deg must be below max "
+                                          f"{q_max[j]:g} deg")
+            if not bad.size:
+                limits = units.deg_to_rad(np.column_stack([q_min, q_max]))
+    if any(v is None for v in (name, mdh, limits, stiffness, speeds)):
+        return None
+    return Robot(name=name, mdh=mdh, joint_limits=limits, joint_stiffness=stiffness,
+                 max_joint_speed=units.deg_to_rad(speeds), notes=notes)
+
+
+def tool_from_section(section: Section) -> Tool | None:
+    """Read a ``[tool]`` table: translation_mm, rpy_deg (or matrix), axis, optional [tool.series]."""
+    name = section.string("name", required=False, default="tool")
+    axis = section.string("axis", choices=list(AXIS_NAMES), required=False, default="z")
+    if section.has("matrix"):
+        matrix = section.matrix("matrix", 4, rows=4)
+        T = None
+        if matrix is not None:
+            T = np.array(matrix)
+            T[:3, 3] = units.mm_to_m(T[:3, 3])
+            _rotation_error(section, "matrix", T[:3, :3])
+    else:
+        translation = section.numbers("translation_mm", 3, unit="mm")
+        rpy = section.numbers("rpy_deg", 3, unit="deg", required=False, default=(0.0, 0.0, 0.0))
+        T = None
+        if translation is not None and rpy is not None:
+            T = transform_from_rpy(units.mm_to_m(translation), units.deg_to_rad(rpy))
+    series = None
+    series_section = section.section("series", required=False)
+    if series_section is not None:
+        series = _series_from_section(series_section)
+        series_section.finish()
+    section.finish()
+    if T is None or axis is None or (series_section is not None and series is None):
+        return None
+    if np.max(np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3))) > 1e-6 or np.linalg.det(T[:3, :3]) < 0:
+        return None
+    return Tool(T, axis, series, name)
+
+
+def _rotation_error(section: Section, key: str, R: np.ndarray) -> None:
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    det = float(np.linalg.det(R))
+    if err > 1e-6 or det < 0:
+        section.error(key, f"rotation part is not orthonormal with det +1 (max |R^T R - I| = {err:.2e}, "
+                           f"det = {det:.4f})")
+
+
+def _series_from_section(section: Section) -> SeriesCompliance | None:
+    k_lin = section.numbers("k_translational_N_per_mm", 3, unit="N/mm", positive=True, allow_inf=True,
+                            required=False, default=(math.inf,) * 3)
+    k_rot = section.numbers("k_rotational_Nmm_per_rad", 3, unit="N·mm/rad", positive=True,
+                            allow_inf=True, required=False, default=(math.inf,) * 3)
+    translation = section.numbers("translation_mm", 3, unit="mm", required=False, default=(0, 0, 0))
+    rpy = section.numbers("rpy_deg", 3, unit="deg", required=False, default=(0, 0, 0))
+    if k_lin is None or k_rot is None or translation is None or rpy is None:
+        return None
+    stiffness = np.concatenate([units.n_per_mm_to_n_per_m(k_lin), units.nmm_per_rad_to_nm_per_rad(k_rot)])
+    T = transform_from_rpy(units.mm_to_m(translation), units.deg_to_rad(rpy))
+    return SeriesCompliance(tuple(stiffness), T)
+
+
+def load_tool(path: str | Path) -> Tool:
+    data, source = read_toml(path)
+    root = Section(data, source)
+    tool_section = root.section("tool")
+    tool = tool_from_section(tool_section) if tool_section is not None else None
+    root.finish()
+    root.errors.raise_if_any()
+    return tool

@@ -1,0 +1,141 @@
+"""Indices against independent numpy formulas, limits and invariances (SPEC §3, §5)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import nlpplan
+from nlpplan import Tool, indices
+from nlpplan.indices import singularity_index_expr
+
+CROSS_MOUNTED = np.array([[-1, 0, 0, 0.412], [0, 1, 0, 0], [0, 0, -1, 0.160], [0, 0, 0, 1.0]])
+COAXIAL = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.25], [0, 0, 0, 1.0]])
+
+
+def _la_numpy(q, limits):
+    lo, hi = limits[:, 0], limits[:, 1]
+    return np.mean((hi - lo) ** 2 / 8 * (1 / (q - lo) ** 2 + 1 / (hi - q) ** 2))
+
+
+def _lb_numpy(J, L=1.0):
+    JN = np.diag([1 / L] * 3 + [1] * 3) @ J
+    M = JN @ JN.T
+    return 6 / np.sqrt(np.trace(M) * np.trace(np.linalg.inv(M)))
+
+
+def test_joint_limit_index_is_one_at_mid_range(kuka, abb):
+    for robot in (kuka, abb):
+        assert indices.joint_limit_index(robot, robot.joint_limits.mean(axis=1)) == pytest.approx(1.0, abs=1e-14)
+
+
+def test_joint_limit_index_matches_formula_and_grows_towards_limits(kuka):
+    Q = kuka.random_configurations(20, seed=1, margin=0.01)
+    np.testing.assert_allclose(indices.joint_limit_index(kuka, Q),
+                               [_la_numpy(q, kuka.joint_limits) for q in Q], rtol=1e-12)
+    q = kuka.joint_limits.mean(axis=1)
+    values = []
+    for t in (0.0, 0.5, 0.9, 0.99):
+        qq = q.copy()
+        qq[2] = q[2] + t * (kuka.joint_limits[2, 1] - q[2])
+        values.append(indices.joint_limit_index(kuka, qq))
+    assert all(a < b for a, b in zip(values, values[1:]))
+    assert all(v >= 1 for v in values)
+
+
+def test_singularity_index_matches_condition_number_form(kuka, abb):
+    for robot in (kuka, abb):
+        Q = robot.random_configurations(20, seed=2, margin=0.05)
+        for L in (1.0, 0.5):
+            got = indices.singularity_index(robot, Q, L=L)
+            want = [_lb_numpy(robot.jacobian(q), L) for q in Q]
+            np.testing.assert_allclose(got, want, rtol=1e-7)
+            assert np.all((got > 0) & (got <= 1))
+
+
+def test_singularity_index_is_one_for_isotropic_jacobian():
+    rng = np.random.default_rng(0)
+    Qm, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    for L, c in ((1.0, 1.0), (0.7, 3.0)):
+        J = np.diag([L] * 3 + [1] * 3) @ (c * Qm)  # J_N = c Q: M = c^2 I
+        value = float(ca.Function("lb", [], [singularity_index_expr(ca.DM(J), L)])()["o0"])
+        assert value == pytest.approx(1.0, rel=1e-12)
+
+
+def test_singularity_index_is_finite_and_near_zero_at_wrist_singularity(kuka, abb):
+    for robot in (kuka, abb):
+        q = np.radians([10, -60, 40, 25, 0.0, 30])
+        value = indices.singularity_index(robot, q)
+        assert np.isfinite(value) and 0 <= value < 1e-4
+        near = q.copy()
+        near[4] = 1e-3
+        assert indices.singularity_index(robot, near) < indices.singularity_index(robot, q + [0, 0, 0, 0, 0.3, 0])
+
+
+def test_normal_stiffness_variants_match_numpy(abb):
+    robot = abb.with_tool(Tool.from_matrix(COAXIAL))
+    rng = np.random.default_rng(3)
+    for q in robot.random_configurations(10, seed=4, margin=0.1):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        c = robot.compliance(q)[:3, :3]
+        assert indices.normal_stiffness(robot, q, n) == pytest.approx(1 / (n @ c @ n), rel=1e-10)
+        assert indices.normal_stiffness(robot, q, n, variant="inverse_displacement") == pytest.approx(
+            1 / np.linalg.norm(c @ n), rel=1e-10)
+        oeo = 1 / np.sqrt(n @ np.linalg.inv(c @ c.T) @ n)
+        assert indices.directional_compliance(robot, q, n) == pytest.approx(oeo, rel=1e-8)
+        assert indices.normal_stiffness(robot, q, n, variant="ellipsoid") == pytest.approx(1 / oeo, rel=1e-8)
+    with pytest.raises(nlpplan.ModelError, match="variant"):
+        indices.normal_stiffness(robot, q, n, variant="In")
+
+
+def test_directional_compliance_is_between_singular_values(kuka):
+    for q in kuka.random_configurations(10, seed=5, margin=0.1):
+        s = np.linalg.svd(kuka.compliance(q)[:3, :3], compute_uv=False)
+        for e in np.eye(3):
+            value = indices.directional_compliance(kuka, q, e)
+            assert s[-1] * (1 - 1e-9) <= value <= s[0] * (1 + 1e-9)
+
+
+def test_csf_and_deflection(kuka):
+    robot = kuka.with_tool(Tool.from_matrix(CROSS_MOUNTED, axis="x"))
+    q = np.radians([60, -70, 80, 10, 50, 20])
+    a, s = np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
+    F = np.array([35.375, -69.121, 18.421])
+    c = robot.compliance(q)[:3, :3]
+    oeo = lambda e: 1 / np.linalg.norm(np.linalg.solve(c, e))
+    csf = indices.comprehensive_compliance(robot, q, a, s, F[2], -35.0)
+    assert csf == pytest.approx(oeo(a) * F[2] + oeo(s) * 35.0, rel=1e-10)
+    np.testing.assert_allclose(indices.deflection(robot, q, F), c @ F, rtol=1e-12)
+
+
+def test_batch_equals_single(kuka):
+    Q = kuka.random_configurations(7, seed=8)
+    n = np.array([0.0, 0.6, 0.8])
+    batch = indices.normal_stiffness(kuka, Q, n)
+    assert batch.shape == (7,)
+    np.testing.assert_allclose(batch, [indices.normal_stiffness(kuka, q, n) for q in Q], rtol=1e-14)
+    D = indices.deflection(kuka, Q, [1.0, 2.0, 3.0])
+    assert D.shape == (7, 3)
+
+
+def test_coaxial_tool_rotation_changes_no_compliance_index(kuka):
+    robot = kuka.with_tool(Tool.from_matrix(COAXIAL))
+    q = np.radians([30, -60, 70, 20, 45, 10])
+    q_turned = q + np.radians([0, 0, 0, 0, 0, 50])  # rotation about the coaxial tool axis: q6 only
+    np.testing.assert_allclose(robot.fk(q_turned)[:3, 2], robot.fk(q)[:3, 2], atol=1e-12)
+    n = np.array([0.2, -0.3, 0.93])
+    n /= np.linalg.norm(n)
+    for fn in (lambda qq: indices.normal_stiffness(robot, qq, n),
+               lambda qq: indices.directional_compliance(robot, qq, n),
+               lambda qq: indices.singularity_index(robot, qq)):
+        assert fn(q_turned) == pytest.approx(fn(q), rel=1e-12)
+    assert indices.joint_limit_index(robot, q_turned) != pytest.approx(indices.joint_limit_index(robot, q))
+
+
+def test_redundancy_check_separates_coaxial_from_cross_mounted(kuka):
+    coaxial = kuka.with_tool(Tool.from_matrix(COAXIAL))
+    cross = kuka.with_tool(Tool.from_matrix(CROSS_MOUNTED, axis="x"))
+    assert indices.redundancy_effect(coaxial) < 1e-10
+    assert not indices.redundancy_is_effective(coaxial)
+    assert indices.redundancy_effect(cross) > 1e-3
+    assert indices.redundancy_is_effective(cross)
