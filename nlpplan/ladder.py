@@ -1,0 +1,149 @@
+"""The ladder graph of seed 001 §4.3: IK nodes over a grid of the redundant angle, per point.
+
+For every point k and every grid angle θ (γ for milling, α for polishing) the target TCP pose
+is solved in closed form; every IK branch and every ±2π twin within the joint limits is its own
+node ("rung"). Each node is evaluated with the problem's compiled screen function (objective,
+L_a, L_b, custom constraints) and infeasible nodes are dropped (cost ∞ in the paper's words).
+The DP, greedy, grid and PSO methods all work on these nodes.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ik import closed_form_branches, flange_targets, has_closed_form
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class Layer:
+    """Feasible nodes of one point: ``q`` (N, 6), ``angle_index`` (N,), ``cost`` (N,) SI."""
+
+    q: np.ndarray
+    angle_index: np.ndarray
+    cost: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.cost.shape[0])
+
+
+@dataclass(frozen=True)
+class Ladder:
+    """Nodes of every point plus why the others were rejected (for infeasibility reports)."""
+
+    angles: np.ndarray  # (G,) rad
+    layers: list
+    rejected: list  # per point: dict reason -> count
+    n_evaluations: int
+
+    def empty_points(self) -> list[int]:
+        return [k for k, layer in enumerate(self.layers) if layer.size == 0]
+
+
+def _twin_offsets(limits: np.ndarray) -> np.ndarray:
+    """(K, 6) multiples of 2π that may map wrapped angles (−π, π] to in-range twins."""
+    per_joint = []
+    for lo, hi in limits:
+        kmin = int(np.ceil((lo - np.pi) / TWO_PI))
+        kmax = int(np.floor((hi + np.pi) / TWO_PI))
+        per_joint.append([TWO_PI * k for k in range(kmin, kmax + 1)])
+    return np.array(list(itertools.product(*per_joint)))
+
+
+def ik_nodes(robot, T_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All in-limit IK configurations for many targets ``T_tcp`` (N, 4, 4).
+
+    Returns ``q`` (n, 6), ``target`` (n,) index of the target each node reaches, and counts of
+    targets (N,) that had an analytic solution before the joint limits (for diagnostics).
+    """
+    T_tcp = np.asarray(T_tcp, dtype=float).reshape(-1, 4, 4)
+    if not has_closed_form(robot):
+        qs, targets = [], []
+        for i, T in enumerate(T_tcp):
+            for q in robot.ik(T):
+                qs.append(q)
+                targets.append(i)
+        reach = np.bincount(np.asarray(targets, dtype=int), minlength=len(T_tcp)) if targets else \
+            np.zeros(len(T_tcp), int)
+        return np.array(qs).reshape(-1, 6), np.asarray(targets, dtype=int), reach
+    branches, ok = closed_form_branches(robot, flange_targets(robot, T_tcp))
+    n = T_tcp.shape[0]
+    reach = ok.sum(axis=1)
+    offsets = _twin_offsets(robot.joint_limits)  # (K, 6)
+    lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    eps = 1e-12
+    q_list, t_list = [], []
+    for k in range(branches.shape[1]):
+        base = branches[:, k]  # (n, 6)
+        valid_branch = ok[:, k]
+        # Per joint: which offsets are in range; then the product over joints.
+        cand = base[:, None, :] + offsets[None, :, :]  # (n, K, 6)
+        inside = np.all((cand >= lo - eps) & (cand <= hi + eps), axis=-1) & valid_branch[:, None]
+        idx_t, idx_o = np.nonzero(inside)
+        if idx_t.size:
+            q_list.append(np.clip(cand[idx_t, idx_o], lo, hi))
+            t_list.append(idx_t)
+    if not q_list:
+        return np.zeros((0, 6)), np.zeros(0, dtype=int), reach
+    q = np.concatenate(q_list)
+    target = np.concatenate(t_list)
+    order = np.argsort(target, kind="stable")
+    return q[order], target[order], reach
+
+
+def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
+                 chunk_targets: int = 20000) -> Ladder:
+    """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad."""
+    comp = problem.compiled()
+    robot = problem.robot
+    angles = np.asarray(angles, dtype=float)
+    points = np.arange(problem.n_points) if points is None else np.asarray(points)
+    G = angles.size
+    per_chunk = max(1, chunk_targets // max(G, 1))
+    layers, rejected = [None] * len(points), [None] * len(points)
+    n_eval = 0
+    for start in range(0, len(points), per_chunk):
+        block = points[start:start + per_chunk]
+        T = problem.target_frames(block, angles, spin=spin).reshape(-1, 4, 4)
+        q, target, reach = ik_nodes(robot, T)
+        point_of = target // G
+        angle_idx = target % G
+        P = comp.parameters[block[point_of]]
+        if q.shape[0]:
+            f, h = comp.evaluate("point_screen", q, P)
+            n_eval += q.shape[0]
+            f = f[:, 0]
+            ok_h = np.all((h >= comp.h_lower - 1e-12) & (h <= comp.h_upper + 1e-12), axis=1)
+            ok = ok_h & np.isfinite(f)
+        else:
+            f = np.zeros(0)
+            h = np.zeros((0, len(comp.h_names)))
+            ok = np.zeros(0, dtype=bool)
+        for local, k in enumerate(block):
+            sel = point_of == local
+            keep = sel & ok
+            layers[start + local] = Layer(q[keep], angle_idx[keep], f[keep])
+            reasons = {"targets": G,
+                       "no_ik": int(np.sum(reach[local * G:(local + 1) * G] == 0)),
+                       "outside_joint_limits": int(np.sum((reach[local * G:(local + 1) * G] > 0)
+                                                          & ~np.isin(np.arange(G), angle_idx[sel]))),
+                       "nodes": int(sel.sum()), "feasible_nodes": int(keep.sum())}
+            hs = h[sel]
+            for j, name in enumerate(comp.h_names):
+                bad = (hs[:, j] < comp.h_lower[j] - 1e-12) | (hs[:, j] > comp.h_upper[j] + 1e-12)
+                reasons[name] = int(bad.sum())
+            rejected[start + local] = reasons
+    return Ladder(angles, layers, rejected, n_eval)
+
+
+def angle_grid(step: float, lower: float = -np.pi, upper: float = np.pi) -> np.ndarray:
+    """Grid over [lower, upper) with spacing ``step`` (rad), aligned on multiples of the step."""
+    if not step > 0:
+        raise ValueError(f"angle step must be > 0 rad, got {step}")
+    n = int(round((upper - lower) / step))
+    return lower + step * np.arange(n)

@@ -1,0 +1,438 @@
+"""One posture-planning problem, stated once and compiled into CasADi functions.
+
+A :class:`Problem` is robot + tool + task (:class:`~nlpplan.tasks.TaskPoints`) + objective +
+constraints. :meth:`Problem.compiled` builds, once, the per-point CasADi functions every method
+evaluates: IPOPT symbolically (mapped over the points), the baselines numerically in batches.
+So all methods optimise exactly the same objective under exactly the same constraints.
+
+Per point k the parameters are the task data (position, cutter axis, reference and side
+directions, surface normal, force, signed force components, precession, the index k). Custom
+constraints and objectives are functions of a :class:`PointContext` of symbols.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from . import indices as ix
+from .errors import ModelError
+from .kinematics import JOINT_COUNT, symbolic_pose
+from .tasks import TaskPoints
+
+OBJECTIVES = ("csf", "normal_compliance", "deflection")
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What is minimised, summed over the points (SI units).
+
+    * ``csf`` (milling default): seed 001's ``w_a oeo(a)|F_axial| + w_s oeo(s)|F_normal|`` (m).
+    * ``normal_compliance`` (polishing default): ``n^T c_fd n`` (m/N); reports show ``k_n``.
+    * ``deflection``: ``|c_fd F|`` (m), the predicted deflection under the full force.
+    """
+
+    index: str = "csf"
+    weight_axial: float = 1.0
+    weight_normal: float = 1.0
+    weight_feed: float = 0.0
+    compliance_at: str = "tcp"
+
+    def __post_init__(self):
+        if self.index not in OBJECTIVES:
+            raise ModelError(f"objective index: expected one of {OBJECTIVES}, got {self.index!r}")
+        if self.compliance_at not in ("tcp", "flange"):
+            raise ModelError(f"compliance_at: expected 'tcp' or 'flange', got {self.compliance_at!r}")
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Posture constraints: ``L_a <= La_max``, ``L_b >= Lb_min``, smoothness δ (SPEC §3).
+
+    ``smoothness`` δ ∈ (0, 1] bounds ``|Δq_j| <= δ ω_max,j Δt``; ``None`` means no bound.
+    """
+
+    La_max: float = math.inf
+    Lb_min: float = 0.0
+    smoothness: float | None = 1.0
+    characteristic_length: float = 1.0
+
+    def __post_init__(self):
+        if not self.La_max >= 1.0:
+            raise ModelError(f"La_max must be >= 1 (L_a is 1 at mid-range), got {self.La_max}")
+        if not 0.0 <= self.Lb_min < 1.0:
+            raise ModelError(f"Lb_min must be in [0, 1), got {self.Lb_min}")
+        if self.smoothness is not None and not 0.0 < self.smoothness <= 1.0:
+            raise ModelError(f"smoothness δ must be in (0, 1], got {self.smoothness}")
+        if not self.characteristic_length > 0:
+            raise ModelError(f"characteristic_length must be > 0 m, got {self.characteristic_length}")
+
+
+@dataclass(frozen=True)
+class PointContext:
+    """Symbols of one CL/dwell point, handed to custom constraints and objectives.
+
+    ``q`` (6), ``T`` (4x4 base←TCP), ``position``/``rotation`` of the TCP, ``J`` (6x6 at the
+    compliance point), ``C`` (6x6) and ``c_fd`` (3x3), ``indices`` (dict of named index
+    expressions: ``La``, ``Lb``, ``objective``, ``csf``, ``k_n``, ``deflection`` (3),
+    ``deflection_norm``), and the point's data: ``target``, ``axis``, ``ref``, ``side``,
+    ``normal``, ``force`` (3, base), ``force_components`` (feed, normal, axial), ``k`` (index).
+    """
+
+    q: ca.SX
+    T: ca.SX
+    position: ca.SX
+    rotation: ca.SX
+    J: ca.SX
+    C: ca.SX
+    c_fd: ca.SX
+    indices: dict
+    target: ca.SX
+    axis: ca.SX
+    ref: ca.SX
+    side: ca.SX
+    normal: ca.SX
+    force: ca.SX
+    force_components: ca.SX
+    k: ca.SX
+
+
+@dataclass(frozen=True)
+class CustomConstraint:
+    """A named per-point bound ``lower <= fn(ctx) <= upper`` (SI units of the expression)."""
+
+    name: str
+    fn: Callable[[PointContext], object]
+    lower: float = -math.inf
+    upper: float = math.inf
+
+    def __post_init__(self):
+        if not self.lower <= self.upper:
+            raise ModelError(f"custom constraint {self.name!r}: lower {self.lower} > upper {self.upper}")
+
+
+@dataclass(frozen=True)
+class CustomObjective:
+    """A per-point term ``weight * fn(ctx)`` added to the summed objective (SI)."""
+
+    name: str
+    fn: Callable[[PointContext], object]
+    weight: float = 1.0
+
+
+# Layout of the per-point parameter vector.
+_PARAM_LAYOUT = (("target", 3), ("axis", 3), ("ref", 3), ("side", 3), ("normal", 3), ("force", 3),
+                 ("force_components", 3), ("precession", 1), ("k", 1))
+PARAM_SIZE = sum(n for _, n in _PARAM_LAYOUT)
+
+
+def _split_params(p):
+    out, i = {}, 0
+    for name, n in _PARAM_LAYOUT:
+        out[name] = p[i:i + n]
+        i += n
+    return out
+
+
+# Columns of the per-point report function.
+REPORT_COLUMNS = ("objective", "csf", "k_n", "oeo_axial", "oeo_normal", "oeo_feed", "La", "Lb",
+                  "deflection_x", "deflection_y", "deflection_z", "deflection_axial",
+                  "deflection_normal", "deflection_feed", "deflection_norm", "position_error",
+                  "axis_error")
+
+
+class CompiledProblem:
+    """The CasADi functions of one problem (built once, see :meth:`Problem.compiled`).
+
+    * ``point_nlp(q, p) -> (f, g)``: the per-point objective (SI) and constraint vector with
+      bounds ``g_lower``/``g_upper`` and names ``g_names``.
+    * ``point_screen(q, p) -> (f, h)``: objective and the posture constraints only (for IK
+      nodes, whose task equalities hold by construction): ``h`` = [La, Lb, custom...] with
+      bounds ``h_lower``/``h_upper``.
+    * ``point_report(q, p) -> r``: the :data:`REPORT_COLUMNS` for reports.
+    """
+
+    def __init__(self, problem: "Problem"):
+        self.problem = problem
+        robot = problem.robot
+        q = ca.SX.sym("q", JOINT_COUNT)
+        p = ca.SX.sym("p", PARAM_SIZE)
+        d = _split_params(p)
+        pose = symbolic_pose(robot, q)
+        at = problem.objective.compliance_at
+        J = pose.jacobian(at)
+        C = pose.compliance(at)
+        c_fd = ix.translational_block(C)
+        T = pose.T_tcp
+        position, rotation = T[0:3, 3], T[0:3, 0:3]
+        tool = robot.tool
+        axis_index = tool.axis_index if tool is not None else 2
+        ref_index = (axis_index + 1) % 3
+        tool_axis = rotation[:, axis_index]
+        tool_ref = rotation[:, ref_index]
+        fc = d["force_components"]
+        La = ix.joint_limit_index_expr(q, robot.joint_limits)
+        Lb = ix.singularity_index_expr(J, problem.constraints.characteristic_length)
+        oeo_a = ix.directional_compliance_expr(c_fd, d["axis"])
+        oeo_s = ix.directional_compliance_expr(c_fd, d["side"])
+        oeo_f = ix.directional_compliance_expr(c_fd, d["ref"])
+        obj = problem.objective
+        csf = (obj.weight_axial * oeo_a * ca.fabs(fc[2]) + obj.weight_normal * oeo_s * ca.fabs(fc[1])
+               + obj.weight_feed * oeo_f * ca.fabs(fc[0]))
+        normal_c = ix.normal_compliance_expr(c_fd, d["normal"])
+        delta = ix.deflection_expr(c_fd, d["force"])
+        delta_norm = ca.sqrt(ca.sumsqr(delta) + 1e-300)
+        base = {"csf": csf, "normal_compliance": normal_c, "deflection": delta_norm}[obj.index]
+        named = {"La": La, "Lb": Lb, "csf": csf, "k_n": 1.0 / normal_c, "normal_compliance": normal_c,
+                 "deflection": delta, "deflection_norm": delta_norm, "oeo_axial": oeo_a,
+                 "oeo_normal": oeo_s}
+        ctx = PointContext(q=q, T=T, position=position, rotation=rotation, J=J, C=C, c_fd=c_fd,
+                           indices=named, target=d["target"], axis=d["axis"], ref=d["ref"],
+                           side=d["side"], normal=d["normal"], force=d["force"],
+                           force_components=fc, k=d["k"])
+        f = base
+        for term in problem.custom_objectives:
+            f = f + term.weight * _scalar_expr(term.fn(ctx), f"custom objective {term.name!r}")
+        named["objective"] = f
+        customs = [_scalar_expr(c.fn(ctx), f"custom constraint {c.name!r}") for c in problem.custom_constraints]
+
+        # Task equalities (SPEC §6): TCP position (in mm, for scaling) and two axis equations.
+        kind = problem.task.kind
+        eq = [(position - d["target"]) * 1e3]
+        eq_names = ["position_x_mm", "position_y_mm", "position_z_mm"]
+        ineq, ineq_lo, ineq_hi, ineq_names = [], [], [], []
+        if kind == "milling":
+            eq += [ca.dot(d["ref"], tool_axis), ca.dot(d["side"], tool_axis)]
+            eq_names += ["axis_ref", "axis_side"]
+            ineq.append(ca.dot(tool_axis, d["axis"]))
+            ineq_lo.append(0.0)
+            ineq_hi.append(math.inf)
+            ineq_names.append("axis_direction")
+            axis_error = ca.atan2(ca.norm_2(ca.cross(tool_axis, d["axis"])), ca.dot(tool_axis, d["axis"]))
+        else:
+            rho = d["precession"]
+            eq.append(ca.dot(tool_axis, d["normal"]) - ca.cos(rho))
+            eq_names.append("precession")
+            axis_error = ca.fabs(ca.acos(ca.fmin(ca.fmax(ca.dot(tool_axis, d["normal"]), -1), 1)) - rho)
+            if problem.spin == "fixed":
+                eq.append(ca.dot(tool_ref, ca.cross(d["normal"], tool_axis)))
+                eq_names.append("spin_reference")
+                ineq.append(-ca.dot(tool_ref, d["normal"]))
+                ineq_lo.append(0.0)
+                ineq_hi.append(math.inf)
+                ineq_names.append("spin_direction")
+        n_eq = sum(int(e.numel()) for e in eq)
+        h = [La, Lb] + customs
+        cons = problem.constraints
+        h_lo = [-math.inf, cons.Lb_min] + [c.lower for c in problem.custom_constraints]
+        h_hi = [cons.La_max, math.inf] + [c.upper for c in problem.custom_constraints]
+        h_names = ["La", "Lb"] + [c.name for c in problem.custom_constraints]
+
+        g = ca.vertcat(*eq, *ineq, *h)
+        self.g_lower = np.array([0.0] * n_eq + ineq_lo + h_lo)
+        self.g_upper = np.array([0.0] * n_eq + ineq_hi + h_hi)
+        self.g_names = eq_names + ineq_names + h_names
+        self.n_eq = n_eq
+        self.h_lower, self.h_upper, self.h_names = np.array(h_lo), np.array(h_hi), h_names
+        self.point_nlp = ca.Function("point_nlp", [q, p], [f, g], ["q", "p"], ["f", "g"])
+        self.point_screen = ca.Function("point_screen", [q, p], [f, ca.vertcat(*h)], ["q", "p"], ["f", "h"])
+        position_error = ca.norm_2(position - d["target"])
+        report = ca.vertcat(f, csf, 1.0 / normal_c, oeo_a, oeo_s, oeo_f, La, Lb, delta,
+                            ca.dot(delta, d["axis"]), ca.dot(delta, d["side"]), ca.dot(delta, d["ref"]),
+                            delta_norm, position_error, axis_error)
+        self.point_report = ca.Function("point_report", [q, p], [report], ["q", "p"], ["r"])
+        self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
+                                      ["q"], ["axis_ref_pos"])
+        self.parameters = problem.parameter_matrix()  # (M, PARAM_SIZE)
+        self._maps: dict = {}
+
+    # -- batched numeric evaluation ---------------------------------------------------------------
+    def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192) -> list[np.ndarray]:
+        """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
+
+        Returns one (N, n_i) array per output. Chunks of fixed size keep the mapped functions few.
+        """
+        fn = getattr(self, name)
+        Q = np.ascontiguousarray(Q, dtype=float)
+        P = np.ascontiguousarray(P, dtype=float)
+        n = Q.shape[0]
+        outs = [np.zeros((n, int(fn.size1_out(i)))) for i in range(fn.n_out())]
+        start = 0
+        while start < n:
+            size = min(chunk, n - start)
+            width = chunk if size == chunk else _next_power_of_two(size)
+            key = (name, width)
+            if key not in self._maps:
+                self._maps[key] = fn.map(width, "serial")
+            q_block = np.zeros((width, JOINT_COUNT))
+            p_block = np.zeros((width, PARAM_SIZE))
+            q_block[:size] = Q[start:start + size]
+            p_block[:size] = P[start:start + size]
+            # Padding rows must stay finite: copy a real row.
+            q_block[size:] = Q[start]
+            p_block[size:] = P[start]
+            res = self._maps[key](q_block.T, p_block.T)
+            res = res if isinstance(res, (list, tuple)) else [res]
+            for i, r in enumerate(res):
+                outs[i][start:start + size] = np.array(r).T[:size]
+            start += size
+        return outs
+
+
+def _next_power_of_two(n: int) -> int:
+    return 1 << max(0, (n - 1).bit_length())
+
+
+def _scalar_expr(value, what: str):
+    if isinstance(value, (int, float)):
+        return ca.SX(value)
+    if not isinstance(value, (ca.SX, ca.MX, ca.DM)) or value.numel() != 1:
+        raise ModelError(f"{what} must return a scalar CasADi expression of the context, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Robot (tool attached, process limits applied) + task + objective + constraints.
+
+    ``spin`` (polishing only): ``"fixed"`` keeps the bonnet's spin reference at 0; ``"free"``
+    lets it vary (a second redundancy). ``settings`` holds per-method option defaults from a
+    problem file; ``source`` is the file it came from.
+    """
+
+    robot: object
+    task: TaskPoints
+    objective: Objective = field(default_factory=Objective)
+    constraints: Constraints = field(default_factory=Constraints)
+    custom_constraints: tuple = ()
+    custom_objectives: tuple = ()
+    name: str = "problem"
+    spin: str = "fixed"
+    settings: dict = field(default_factory=dict)
+    source: str | None = None
+    seed: int = 0
+    description: str = ""
+
+    def __post_init__(self):
+        if self.robot.tool is None:
+            raise ModelError("the robot needs a tool (robot.with_tool(...)): the TCP and cutter axis")
+        if self.spin not in ("fixed", "free"):
+            raise ModelError(f"spin: expected 'fixed' or 'free', got {self.spin!r}")
+        if self.spin == "free" and (self.task.kind != "polishing" or self.task.n_points != 1):
+            raise ModelError("spin = 'free' is only available for a single dwell point")
+        object.__setattr__(self, "custom_constraints", tuple(self.custom_constraints))
+        object.__setattr__(self, "custom_objectives", tuple(self.custom_objectives))
+        object.__setattr__(self, "_compiled", None)
+        object.__setattr__(self, "_warned_redundancy", False)
+
+    # -- the public view the team's checks read ------------------------------------------------
+    @property
+    def points(self) -> np.ndarray:
+        return self.task.positions
+
+    @property
+    def n_points(self) -> int:
+        return self.task.n_points
+
+    @property
+    def kind(self) -> str:
+        """``"path"`` (milling path), ``"dwell"`` (one dwell point) or ``"raster"`` (dwell points)."""
+        if self.task.kind == "milling":
+            return "path"
+        return "dwell" if self.task.n_points == 1 else "raster"
+
+    @property
+    def tool_axes(self) -> np.ndarray | None:
+        return self.task.axes if self.task.kind == "milling" else None
+
+    @property
+    def normals(self) -> np.ndarray:
+        return self.task.normals
+
+    @property
+    def precession(self) -> np.ndarray | None:
+        if self.task.kind != "polishing":
+            return None
+        return np.array([d.precession for d in self.task.dwell_points])
+
+    @property
+    def max_joint_step(self) -> np.ndarray:
+        """(M−1, 6) rad: ``δ ω_max Δt`` per segment (inf without a smoothness bound)."""
+        dt = self.task.segment_times[:, None]
+        delta = self.constraints.smoothness
+        if delta is None:
+            return np.full((self.n_points - 1, JOINT_COUNT), np.inf)
+        return delta * self.robot.max_joint_speed[None, :] * dt
+
+    @property
+    def constraint_bounds(self) -> dict:
+        return {"La_max": self.constraints.La_max, "Lb_min": self.constraints.Lb_min}
+
+    # -- compiled form ---------------------------------------------------------------------------
+    def compiled(self) -> CompiledProblem:
+        if self._compiled is None:
+            object.__setattr__(self, "_compiled", CompiledProblem(self))
+        return self._compiled
+
+    def parameter_matrix(self) -> np.ndarray:
+        task = self.task
+        m = task.n_points
+        fc = np.zeros((m, 3))
+        for i, key in enumerate(("force_feed", "force_normal", "force_axial")):
+            if key in task.data:
+                fc[:, i] = task.data[key]
+        rho = self.precession if self.precession is not None else np.zeros(m)
+        return np.column_stack([task.positions, task.axes, task.refs, task.sides, task.normals,
+                                task.forces, fc, rho, np.arange(m, dtype=float)])
+
+    def target_frames(self, point_indices, angles, spin=0.0) -> np.ndarray:
+        """Base←TCP targets (len(points), G, 4, 4) for redundant angles ``angles`` (G,) rad."""
+        axis_name = self.robot.tool.axis_name
+        frames = self.task.tcp_frames(np.asarray(angles, dtype=float)[None, :], axis_name=axis_name,
+                                      spin=spin)
+        return frames[np.asarray(point_indices)]
+
+    def angle_of(self, Q: np.ndarray) -> np.ndarray:
+        """The redundant angle (γ or α, rad) realised by configurations Q (M, 6), one per point."""
+        comp = self.compiled()
+        Q = np.atleast_2d(Q)
+        out = np.zeros(Q.shape[0])
+        for k, q in enumerate(Q):
+            frame = np.array(comp.tool_frame(q))
+            axis, ref = frame[:, 0], frame[:, 1]
+            if self.task.kind == "milling":
+                out[k] = math.atan2(ref @ self.task.sides[k], ref @ self.task.refs[k])
+            else:
+                dwell = self.task.dwell_points[k]
+                out[k] = float(dwell.azimuth_of(axis, tol=1e-3))
+        return out
+
+    def redundancy_warning(self) -> str | None:
+        """A message when a rotation about the tool axis cannot change the objective (SPEC §5)."""
+        if self.task.kind != "milling":
+            return None
+        if self.custom_objectives:
+            return None
+        effect = ix.redundancy_effect(self.robot, samples=6, seed=self.seed)
+        if not np.isnan(effect) and effect < 1e-9:
+            return ("the redundant rotation about the tool axis cannot change the objective: the "
+                    "cutter axis is the joint-6 axis and the TCP lies on it (SPEC §5), so only L_a and "
+                    "joint-6 limits/smoothness depend on γ. Mount the spindle across the flange "
+                    "(e.g. tool.axis = 'x' with an offset) for a real redundancy.")
+        return None
+
+    def warn_if_degenerate(self) -> str | None:
+        message = self.redundancy_warning()
+        if message and not self._warned_redundancy:
+            warnings.warn(message, RedundancyWarning, stacklevel=3)
+            object.__setattr__(self, "_warned_redundancy", True)
+        return message
+
+
+class RedundancyWarning(UserWarning):
+    """The declared redundancy cannot change the objective."""

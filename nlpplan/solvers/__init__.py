@@ -1,0 +1,48 @@
+"""Solution methods, chosen at solve time: ``nlpplan.solve(problem, method=...)``."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+
+from ..errors import ModelError
+from .dp import solve_dp
+from .greedy import solve_greedy
+from .grid import solve_grid
+from .ipopt import solve_ipopt
+from .pso import solve_pso
+
+METHODS = {"ipopt": solve_ipopt, "dp": solve_dp, "greedy": solve_greedy, "pso": solve_pso,
+           "grid": solve_grid}
+
+
+def applicable_methods(problem) -> list[str]:
+    """The methods that make sense for this problem, in report order."""
+    if problem.n_points == 1:
+        return ["ipopt", "pso", "grid"]
+    methods = ["ipopt", "dp", "greedy"]
+    if problem.n_points <= 3:
+        methods.append("grid")
+    return methods
+
+
+def method_options(method: str) -> list[str]:
+    fn = METHODS[method]
+    return [p for p in inspect.signature(fn).parameters if p != "problem" and p != "ladder"]
+
+
+def solve(problem, method: str = "ipopt", **options):
+    """Solve ``problem`` with ``method``; options override the problem file's ``[methods.<m>]``."""
+    if method not in METHODS:
+        hint = difflib.get_close_matches(method, METHODS, n=1)
+        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+        raise ModelError(f"unknown method {method!r}{extra}; choose from {', '.join(METHODS)}")
+    merged = dict(problem.settings.get(method, {}))
+    merged.update(options)
+    allowed = method_options(method)
+    for key in merged:
+        if key not in allowed:
+            hint = difflib.get_close_matches(key, allowed, n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ModelError(f"method {method!r}: unknown option {key!r}{extra}; allowed: {', '.join(allowed)}")
+    return METHODS[method](problem, **merged)

@@ -1,0 +1,222 @@
+"""Dynamic programming over the ladder graph (seed 001 §4.3), exact on its grid.
+
+Backward recursion ``V_k(i) = cost_k(i) + min_{j feasible} V_{k+1}(j)`` and forward retrieval.
+A transition i → j is feasible when every joint moves at most its smoothness bound
+``|q_j − q_i| <= δ ω_max Δt`` (elementwise). The feasible pairs are found with a k-d tree in
+the Chebyshev metric on joint angles scaled by the bound, so no Python loop runs over node
+pairs and the result is exact (every pair is re-checked against the bound).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import InfeasibleError
+from ..ladder import angle_grid, build_ladder
+from .common import describe_point, finish, raise_if_unreachable
+
+
+def feasible_pairs(QA: np.ndarray, QB: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) with ``|QB[j] − QA[i]| <= step`` elementwise (inf entries: unbounded joints)."""
+    finite = _binding_joints(QA, QB, step)
+    if not finite.any():
+        i, j = np.meshgrid(np.arange(len(QA)), np.arange(len(QB)), indexing="ij")
+        return i.ravel(), j.ravel()
+    scale = step[finite]
+    if np.any(scale <= 0):
+        raise InfeasibleError("a smoothness bound of 0 rad leaves no feasible transition")
+    A = QA[:, finite] / scale
+    B = QB[:, finite] / scale
+    tree_a, tree_b = cKDTree(A), cKDTree(B)
+    pairs = tree_a.sparse_distance_matrix(tree_b, 1.0 + 1e-9, p=np.inf, output_type="ndarray")
+    i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    exact = np.all(np.abs(QB[j][:, finite] - QA[i][:, finite]) <= scale + 1e-12, axis=1)
+    i, j = i[exact], j[exact]
+    order = np.lexsort((j, i))  # deterministic order, independent of the tree's traversal
+    return i[order], j[order]
+
+
+def _binding_joints(QA, QB, step) -> np.ndarray:
+    """Joints whose bound can exclude a pair (finite and below the joint's spread)."""
+    if len(QA) == 0 or len(QB) == 0:
+        return np.isfinite(step)
+    spread = np.maximum(QA.max(axis=0), QB.max(axis=0)) - np.minimum(QA.min(axis=0), QB.min(axis=0))
+    return np.isfinite(step) & (step < spread)
+
+
+def best_successor(QA, QB, V_next, step):
+    """For each node of A: the smallest ``V_next`` over feasible successors and its index."""
+    n = len(QA)
+    best = np.full(n, np.inf)
+    arg = np.full(n, -1, dtype=np.int64)
+    if n == 0 or len(QB) == 0:
+        return best, arg
+    if not _binding_joints(QA, QB, step).any():
+        j = int(np.argmin(V_next))  # every pair is feasible
+        best[:] = V_next[j]
+        arg[:] = j
+        return best, arg
+    i, j = feasible_pairs(QA, QB, step)
+    if i.size == 0:
+        return best, arg
+    vals = V_next[j]
+    order = np.lexsort((j, vals, i))  # per i: smallest value, then smallest j
+    i_sorted = i[order]
+    first = np.ones(i_sorted.size, dtype=bool)
+    first[1:] = i_sorted[1:] != i_sorted[:-1]
+    sel = order[first]
+    best[i[sel]] = vals[sel]
+    arg[i[sel]] = j[sel]
+    return best, arg
+
+
+def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
+    """Backward recursion + forward retrieval. Returns (node indices per point, V, best value)."""
+    layers = ladder.layers
+    M = len(layers)
+    steps = problem.max_joint_step
+    V = [None] * M
+    successor = [None] * M
+    V[M - 1] = layers[M - 1].cost.copy()
+    for k in range(M - 2, -1, -1):
+        best, arg = best_successor(layers[k].q, layers[k + 1].q, V[k + 1], steps[k])
+        V[k] = layers[k].cost + best
+        successor[k] = arg
+    if layers[0].size == 0 or not np.isfinite(V[0]).any():
+        return None, V, math.inf
+    node = int(np.argmin(V[0]))
+    path = [node]
+    for k in range(M - 1):
+        node = int(successor[k][node])
+        path.append(node)
+    return np.array(path), V, float(V[0][path[0]])
+
+
+def first_blocked_segment(problem, ladder) -> int | None:
+    """Forward reachability: the first segment k → k+1 no feasible node sequence can cross."""
+    layers = ladder.layers
+    reachable = np.ones(layers[0].size, dtype=bool)
+    steps = problem.max_joint_step
+    for k in range(len(layers) - 1):
+        QA = layers[k].q[reachable]
+        i, j = feasible_pairs(QA, layers[k + 1].q, steps[k]) if QA.size else (np.zeros(0, int),) * 2
+        nxt = np.zeros(layers[k + 1].size, dtype=bool)
+        nxt[j] = True
+        if not nxt.any():
+            return k
+        reachable = nxt
+    return None
+
+
+def gamma_rates(problem, Q: np.ndarray, angles: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    """|dq/dθ| (M, 6) along the IK branch of each configuration (finite differences of the IK)."""
+    from ..ladder import ik_nodes
+
+    M = len(Q)
+    rates = np.zeros((M, 6))
+    for sign in (-1.0, 1.0):
+        T = np.stack([problem.target_frames([k], [angles[k] + sign * h])[0, 0] for k in range(M)])
+        q_all, target, _ = ik_nodes(problem.robot, T)
+        for k in range(M):
+            cand = q_all[target == k]
+            if cand.size:
+                nearest = cand[np.argmin(np.max(np.abs(cand - Q[k]), axis=1))]
+                rates[k] = np.maximum(rates[k], np.abs(nearest - Q[k]) / h)
+    return rates
+
+
+def coarse_grid_advice(problem, Q, angles, step: float) -> str | None:
+    """A warning when the grid step is coarser than the per-segment smoothness bound allows."""
+    steps = problem.max_joint_step
+    if len(Q) < 2 or not np.all(np.isfinite(steps)):
+        return None
+    rates = gamma_rates(problem, Q, angles)[:-1]
+    with np.errstate(divide="ignore"):
+        allowed = np.min(np.where(rates > 1e-12, steps / np.maximum(rates, 1e-300), np.inf), axis=1)
+    typical = float(np.median(allowed))
+    if typical < step:
+        return (f"the angle step {math.degrees(step):.4g}° is coarser than the smoothness bound lets "
+                f"the angle move per segment (median {math.degrees(typical):.3g}°): on this grid the "
+                f"DP can hardly change it between points. Use gamma_step_deg <= "
+                f"{math.degrees(typical) / 2:.3g}, or decimate the path (dp option knot_every).")
+    return None
+
+
+def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
+             angle_max_deg: float = 180.0, knot_every: int = 1, ladder=None):
+    """Seed 001's DP on a γ (or α) grid of ``gamma_step_deg``.
+
+    ``knot_every`` > 1 runs the DP on every n-th point (and the last), with the smoothness bound
+    of the skipped segments summed; the answer then covers only the knots, and ``ipopt``
+    interpolates between them. Infeasible problems raise :class:`InfeasibleError`.
+    """
+    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+               "angle_max_deg": angle_max_deg, "knot_every": knot_every}
+    t0 = time.perf_counter()
+    target = problem if knot_every == 1 else decimated(problem, knot_every)
+    step = math.radians(gamma_step_deg)
+    if ladder is None:
+        ladder = build_ladder(target, angle_grid(step, math.radians(angle_min_deg), math.radians(angle_max_deg)))
+    t1 = time.perf_counter()
+    raise_if_unreachable(target, ladder)
+    path, V, best = run_dp(target, ladder)
+    t2 = time.perf_counter()
+    if path is None:
+        k = first_blocked_segment(target, ladder)
+        where = (f" between {describe_point(target, k)} and point {k + 1}" if k is not None else "")
+        raise InfeasibleError(f"no posture sequence satisfies the smoothness bound{where}: every "
+                              "feasible posture of one point is too far in joint space from every "
+                              "feasible posture of the next (raise smoothness δ or the joint speeds, "
+                              "or slow the feed)")
+    Q = np.array([ladder.layers[k].q[i] for k, i in enumerate(path)])
+    angles = ladder.angles[[ladder.layers[k].angle_index[i] for k, i in enumerate(path)]]
+    notes = []
+    advice = coarse_grid_advice(target, Q, angles, step)
+    if advice:
+        warnings.warn(advice, stacklevel=2)
+        notes.append(advice)
+    degenerate = problem.warn_if_degenerate()
+    if degenerate:
+        notes.append(degenerate)
+    timings = {"build": t1 - t0, "solve": t2 - t1}
+    nodes = sum(layer.size for layer in ladder.layers)
+    message = f"DP optimum on a {gamma_step_deg:g}° grid ({nodes} feasible nodes)"
+    extra = {"nodes": nodes, "dp_value": best, "ladder": ladder}
+    if knot_every != 1:
+        extra["knots"] = knot_indices(problem.n_points, knot_every)
+        extra["knot_q"] = Q
+        extra["knot_angles"] = angles
+        return finish(target, "dp", Q, status="optimal", message=message + f", on every {knot_every}th point",
+                      nfev=ladder.n_evaluations, timings=timings, options=options, warnings=notes,
+                      extra=extra)
+    return finish(problem, "dp", Q, status="optimal", message=message, nfev=ladder.n_evaluations,
+                  timings=timings, options=options, warnings=notes, extra=extra)
+
+
+def knot_indices(M: int, every: int) -> np.ndarray:
+    idx = list(range(0, M, every))
+    if idx[-1] != M - 1:
+        idx.append(M - 1)
+    return np.array(idx)
+
+
+def decimated(problem, every: int):
+    """The same problem on every ``every``-th point (and the last), segment times summed."""
+    from dataclasses import replace
+
+    from ..tasks import TaskPoints
+
+    task = problem.task
+    idx = knot_indices(task.n_points, every)
+    t = np.concatenate([[0.0], np.cumsum(task.segment_times)])
+    seg = np.diff(t[idx])
+    sub = TaskPoints(task.positions[idx], task.axes[idx], task.refs[idx], task.forces[idx],
+                     task.normals[idx], seg, task.kind,
+                     {k: v[idx] for k, v in task.data.items()},
+                     tuple(task.dwell_points[i] for i in idx) if task.dwell_points else ())
+    return replace(problem, task=sub, name=f"{problem.name}[every {every}]")

@@ -1,0 +1,72 @@
+"""Seed 001's single-step comparison: greedy descent from the stiffness-optimal first point.
+
+Start at the best feasible node of the first point. At each next point, among the nodes
+reachable within the smoothness bound, start at the one nearest in joint space (the same
+branch, the previous angle), then walk the angle grid one step at a time while the objective
+decreases: the nearest local minimum. This is the strategy seed 001 shows to be trapped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import InfeasibleError
+from ..ladder import angle_grid, build_ladder
+from .common import describe_point, finish, raise_if_unreachable
+from .dp import feasible_pairs
+
+
+def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int) -> int:
+    """Index (into the layer) of the local minimum reached from the nearest candidate."""
+    q = layer.q[candidates]
+    start = int(np.argmin(np.max(np.abs(q - q_prev), axis=1)))
+    # One node per grid angle among the candidates: the one nearest the previous posture.
+    by_angle: dict[int, int] = {}
+    dist = np.max(np.abs(q - q_prev), axis=1)
+    for local in np.argsort(dist, kind="stable"):
+        by_angle.setdefault(int(layer.angle_index[candidates[local]]), int(candidates[local]))
+    current = int(candidates[start])
+    while True:
+        a = int(layer.angle_index[current])
+        best = current
+        for nb in ((a - 1) % G, (a + 1) % G):
+            node = by_angle.get(nb)
+            if node is not None and layer.cost[node] < layer.cost[best]:
+                best = node
+        if best == current:
+            return current
+        current = best
+
+
+def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
+                 angle_max_deg: float = 180.0, ladder=None):
+    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+               "angle_max_deg": angle_max_deg}
+    t0 = time.perf_counter()
+    if ladder is None:
+        ladder = build_ladder(problem, angle_grid(math.radians(gamma_step_deg), math.radians(angle_min_deg),
+                                                  math.radians(angle_max_deg)))
+    t1 = time.perf_counter()
+    raise_if_unreachable(problem, ladder)
+    layers = ladder.layers
+    G = len(ladder.angles)
+    steps = problem.max_joint_step
+    node = int(np.argmin(layers[0].cost))
+    path = [node]
+    for k in range(len(layers) - 1):
+        q_prev = layers[k].q[node]
+        _, j = feasible_pairs(q_prev[None, :], layers[k + 1].q, steps[k])
+        if j.size == 0:
+            raise InfeasibleError(f"greedy is trapped: from its posture at {describe_point(problem, k)} "
+                                  f"no feasible posture of point {k + 1} is within the smoothness bound")
+        node = _descend(layers[k + 1], np.unique(j), q_prev, G)
+        path.append(node)
+    t2 = time.perf_counter()
+    Q = np.array([layers[k].q[i] for k, i in enumerate(path)])
+    return finish(problem, "greedy", Q, status="feasible",
+                  message=f"greedy single-step descent on a {gamma_step_deg:g}° grid",
+                  nfev=ladder.n_evaluations, timings={"build": t1 - t0, "solve": t2 - t1},
+                  options=options)

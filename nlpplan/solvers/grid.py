@@ -1,0 +1,80 @@
+"""Exhaustive references: the best node of a fine grid (dwell point) or brute force (tiny paths)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+
+from ..errors import ModelError
+from ..ladder import angle_grid, build_ladder
+from .common import finish, raise_if_unreachable
+
+MAX_COMBINATIONS = 2_000_000
+
+
+def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: float = -180.0,
+               angle_max_deg: float = 180.0, spin_step_deg: float | None = None):
+    """Dwell point: every grid angle (0.1° default). Path: every node combination (small only)."""
+    t0 = time.perf_counter()
+    is_path = problem.n_points > 1
+    if gamma_step_deg is None:
+        gamma_step_deg = 10.0 if is_path else 0.1
+    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+               "angle_max_deg": angle_max_deg}
+    angles = angle_grid(math.radians(gamma_step_deg), math.radians(angle_min_deg), math.radians(angle_max_deg))
+    if not is_path:
+        spins = [0.0]
+        if problem.spin == "free":
+            spin_step = spin_step_deg or 5.0
+            options["spin_step_deg"] = spin_step
+            spins = angle_grid(math.radians(spin_step))
+        best = None
+        evaluations = 0
+        for spin in spins:
+            ladder = build_ladder(problem, angles, spin=float(spin))
+            evaluations += ladder.n_evaluations
+            layer = ladder.layers[0]
+            if layer.size and (best is None or layer.cost.min() < best[0]):
+                i = int(np.argmin(layer.cost))
+                best = (float(layer.cost[i]), layer.q[i])
+        t1 = time.perf_counter()
+        if best is None:
+            raise_if_unreachable(problem, ladder)
+        return finish(problem, "grid", best[1][None, :], status="feasible",
+                      message=f"best of a {gamma_step_deg:g}° grid", nfev=evaluations,
+                      timings={"build": t1 - t0, "solve": 0.0}, options=options)
+    ladder = build_ladder(problem, angles)
+    raise_if_unreachable(problem, ladder)
+    sizes = [layer.size for layer in ladder.layers]
+    combos = math.prod(sizes)
+    if combos > MAX_COMBINATIONS:
+        raise ModelError(f"grid (brute force) would enumerate {combos:.3g} node combinations "
+                         f"(limit {MAX_COMBINATIONS:.0e}); use a coarser gamma_step_deg, fewer points, or dp")
+    Q, total = brute_force(problem, ladder)
+    t1 = time.perf_counter()
+    if Q is None:
+        from ..errors import InfeasibleError
+
+        raise InfeasibleError("no combination of grid postures satisfies the smoothness bound")
+    return finish(problem, "grid", Q, status="feasible",
+                  message=f"brute force over {combos} combinations of a {gamma_step_deg:g}° grid",
+                  nfev=ladder.n_evaluations, timings={"build": t1 - t0, "solve": 0.0}, options=options,
+                  extra={"combinations": combos})
+
+
+def brute_force(problem, ladder):
+    """Enumerate every node sequence; the feasible one with the smallest summed cost."""
+    layers = ladder.layers
+    steps = problem.max_joint_step
+    best_val, best = math.inf, None
+    for combo in itertools.product(*[range(layer.size) for layer in layers]):
+        Q = np.array([layers[k].q[i] for k, i in enumerate(combo)])
+        if len(Q) > 1 and np.any(np.abs(np.diff(Q, axis=0)) > steps + 1e-12):
+            continue
+        val = sum(layers[k].cost[i] for k, i in enumerate(combo))
+        if val < best_val:
+            best_val, best = val, Q
+    return best, best_val

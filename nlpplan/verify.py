@@ -1,0 +1,57 @@
+"""The numeric re-check every solution passes before it may be called a success."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .problem import REPORT_COLUMNS
+
+#: Tolerances of the re-check (SI): TCP position m, cutter axis rad, joint angles rad, indices.
+TOLERANCES = {"position": 1e-6, "axis": 1e-6, "joint_limits": 1e-9, "smoothness": 1e-9,
+              "index": 1e-7}
+
+
+def check(problem, Q: np.ndarray) -> tuple[dict, bool, float, pd.DataFrame]:
+    """Violations by constraint name (SI), feasibility, objective (SI) and per-point table."""
+    comp = problem.compiled()
+    Q = np.asarray(Q, dtype=float).reshape(-1, 6)
+    P = comp.parameters
+    f, g = comp.evaluate("point_nlp", Q, P)
+    (report,) = comp.evaluate("point_report", Q, P)
+    violations: dict[str, float] = {}
+    feasible = bool(np.all(np.isfinite(f)) and np.all(np.isfinite(g)))
+    position_err = float(np.max(report[:, REPORT_COLUMNS.index("position_error")]))
+    axis_err = float(np.max(report[:, REPORT_COLUMNS.index("axis_error")]))
+    violations["tcp_position_m"] = position_err
+    violations["tool_axis_rad"] = axis_err
+    feasible &= position_err <= TOLERANCES["position"] and axis_err <= TOLERANCES["axis"]
+    for j, name in enumerate(comp.g_names):
+        if j < comp.n_eq:
+            continue  # equalities are reported above in SI (position, axis)
+        lo, hi = comp.g_lower[j], comp.g_upper[j]
+        col = g[:, j]
+        v = float(np.max(np.maximum(0.0, np.maximum(lo - col, col - hi))))
+        violations[name] = v
+        scale = max(1.0, abs(lo) if np.isfinite(lo) else 0.0, abs(hi) if np.isfinite(hi) else 0.0)
+        feasible &= v <= TOLERANCES["index"] * scale
+    if problem.spin == "fixed" and problem.task.kind == "polishing":
+        spin_j = comp.g_names.index("spin_reference")
+        violations["spin_reference"] = float(np.max(np.abs(g[:, spin_j])))
+        feasible &= violations["spin_reference"] <= TOLERANCES["axis"]
+    limits = problem.robot.joint_limits
+    lim = float(np.max(np.maximum(0.0, np.maximum(limits[:, 0] - Q, Q - limits[:, 1]))))
+    violations["joint_limits_rad"] = lim
+    feasible &= lim <= TOLERANCES["joint_limits"]
+    if Q.shape[0] > 1:
+        step = problem.max_joint_step
+        excess = np.abs(np.diff(Q, axis=0)) - step
+        smooth = float(np.max(np.maximum(0.0, excess))) if np.all(np.isfinite(step)) else \
+            float(np.max(np.maximum(0.0, np.where(np.isfinite(step), excess, 0.0))))
+        violations["smoothness_rad"] = smooth
+        feasible &= smooth <= TOLERANCES["smoothness"]
+    table = pd.DataFrame(report, columns=list(REPORT_COLUMNS))
+    for j in range(6):
+        table.insert(j, f"q{j + 1}", Q[:, j])
+    fun = float(np.sum(f[:, 0]))
+    return violations, bool(feasible), fun, table
