@@ -60,5 +60,125 @@ def robots(name: str | None) -> None:
         click.echo("  notes: " + " ".join(robot.notes.split()))
 
 
+REPORT_UNITS = {"csf": (1e6, "µm"), "deflection": (1e6, "µm"), "normal_compliance": (1e6, "µm/N")}
+
+
+def _load(path: str):
+    from .problem_file import load_problem
+
+    try:
+        return load_problem(path)
+    except (ConfigError, NlpplanError) as exc:
+        _fail_input(exc)
+
+
+@main.command()
+@click.argument("problem_file", type=click.Path(dir_okay=False))
+@click.option("--method", "method", default=None,
+              type=click.Choice(["ipopt", "dp", "greedy", "pso", "grid", "all"]),
+              help="One method, or 'all' that apply (default: the file's [problem].methods, else all).")
+@click.option("--out", "out_dir", default=None, type=click.Path(file_okay=False),
+              help="Results folder (default: results/<problem name>/). Replaced as a whole.")
+@click.option("--quiet", is_flag=True, help="Print only the end-of-run table.")
+def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: bool) -> None:
+    """Solve PROBLEM_FILE with each method and write a comparison report.
+
+    Exit codes: 0 all methods succeeded, 1 a method failed or the problem is infeasible,
+    2 invalid input.
+    """
+    import time
+    import warnings
+    from pathlib import Path
+
+    from .errors import InfeasibleError
+    from .report import write_results
+    from .solvers import applicable_methods
+    from .solvers import solve as run_method
+
+    problem = _load(problem_file)
+    if method in (None, "all"):
+        methods = applicable_methods(problem)
+        if method is None and "_methods" in problem.settings:
+            methods = [m for m in problem.settings["_methods"] if m in methods] or methods
+    else:
+        methods = [method]
+    if method not in (None, "all") and method not in applicable_methods(problem):
+        raise UserInputError(f"method {method!r} does not apply to a {problem.kind} problem; use one of "
+                             f"{', '.join(applicable_methods(problem))}")
+    out = Path(out_dir) if out_dir else Path("results") / problem.name
+    say = (lambda msg: None) if quiet else (lambda msg: click.echo(msg, err=True))
+    say(f"{problem.name}: {problem.kind}, {problem.n_points} points, robot {problem.robot.name}, "
+        f"methods {', '.join(methods)}")
+    runs = {}
+    try:
+        for i, name in enumerate(methods, 1):
+            say(f"[{i}/{len(methods)}] {name} ...")
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    sol = run_method(problem, name)
+                for w in caught:
+                    say(f"    warning: {w.message}")
+                runs[name] = sol
+                say(f"    {sol.status} in {time.perf_counter() - t0:.2f} s")
+            except InfeasibleError as exc:
+                runs[name] = {"status": "infeasible", "message": str(exc)}
+                say(f"    infeasible: {exc}")
+            except NlpplanError as exc:
+                runs[name] = {"status": "solver_failed", "message": str(exc)}
+                say(f"    failed: {exc}")
+        text = Path(problem_file).read_text(encoding="utf-8")
+        write_results(out, problem, runs, command=f"nlpplan solve {problem_file}", problem_text=text)
+    except KeyboardInterrupt:
+        click.echo("interrupted: no results were written (the previous results folder, if any, is "
+                   "untouched)", err=True)
+        sys.exit(130)
+    scale, unit = REPORT_UNITS[problem.objective.index]
+    click.echo(f"{'method':8s}  {'objective (' + unit + ')':>18s}  {'time (s)':>9s}  status")
+    any_failed = False
+    for name, run in runs.items():
+        if isinstance(run, dict):
+            any_failed = True
+            click.echo(f"{name:8s}  {'-':>18s}  {'-':>9s}  {run['status']}")
+            continue
+        any_failed |= not run.success
+        total = run.timings.get("total", 0.0)
+        click.echo(f"{name:8s}  {run.fun * scale:18.6f}  {total:9.3f}  {run.status}")
+    click.echo(f"results: {out}/")
+    sys.exit(EXIT_FAILED if any_failed else EXIT_OK)
+
+
+@main.command()
+@click.argument("problem_files", nargs=-1, required=True, type=click.Path(dir_okay=False))
+def check(problem_files) -> None:
+    """Validate problem files without solving (every error of every file)."""
+    from .problem_file import load_problem
+
+    bad = False
+    for path in problem_files:
+        try:
+            problem = load_problem(path)
+            click.echo(f"ok: {path}: {problem.kind}, {problem.n_points} points, robot {problem.robot.name}")
+        except (ConfigError, NlpplanError) as exc:
+            bad = True
+            for line in str(exc).splitlines():
+                click.echo(f"error: {line}", err=True)
+    sys.exit(EXIT_INPUT if bad else EXIT_OK)
+
+
+@main.command()
+@click.argument("results_dir", type=click.Path(file_okay=False))
+def report(results_dir: str) -> None:
+    """Rebuild report.md and the plots of RESULTS_DIR from its saved results."""
+    from .report import rebuild_report
+
+    try:
+        rebuild_report(results_dir)
+    except (ConfigError, NlpplanError) as exc:
+        _fail_input(exc)
+    click.echo(f"rebuilt {results_dir}/report.md")
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -252,9 +252,9 @@ class Section:
         self._used.add(key)
         return self.data.get(key, default)
 
-    def finish(self) -> None:
+    def finish(self, extra_known: Iterable[str] = ()) -> None:
         """Record every key of this table that no getter asked for (with a did-you-mean)."""
-        known = sorted(self._used)
+        known = sorted(self._used | set(extra_known))
         for key in self.data:
             if key not in self._used:
                 hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)

@@ -1,0 +1,408 @@
+"""Problem files (TOML): located validation of every key, then a :class:`~nlpplan.problem.Problem`.
+
+Three kinds: ``milling_path`` (seed 001), ``dwell_point`` and ``polishing_raster`` (seed 000).
+Units are in the key names (mm, deg, N, N/mm). Every error names the file and the key path;
+all errors of a file are reported together.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import units
+from .config import ErrorList, Section, read_toml
+from .errors import ConfigError, NlpplanError
+from .problem import Constraints, CustomConstraint, Objective, Problem
+from .robot import BUILTIN_ROBOTS, load_robot, robot_from_section, tool_from_section
+
+KINDS = ("milling_path", "dwell_point", "polishing_raster")
+METHOD_NAMES = ("ipopt", "dp", "greedy", "pso", "grid")
+CUSTOM_QUANTITIES = {
+    # name: (builder(ctx, joint) -> expr, scale from file unit to SI, unit text)
+    "q_deg": (lambda ctx, j: ctx.q[j], math.pi / 180.0, "deg"),
+    "deflection_norm_um": (lambda ctx, j: ctx.indices["deflection_norm"], 1e-6, "µm"),
+    "k_n_N_per_mm": (lambda ctx, j: ctx.indices["k_n"], 1e3, "N/mm"),
+    "csf_um": (lambda ctx, j: ctx.indices["csf"], 1e-6, "µm"),
+    "La": (lambda ctx, j: ctx.indices["La"], 1.0, ""),
+    "Lb": (lambda ctx, j: ctx.indices["Lb"], 1.0, ""),
+}
+
+
+def load_problem(path) -> Problem:
+    """Read and validate a problem file; raise one ConfigError listing every problem found."""
+    path = Path(path)
+    data, source = read_toml(path)
+    errors = ErrorList()
+    root = Section(data, source, errors=errors)
+    try:
+        problem = _build(root, path, source)
+    except NlpplanError as exc:
+        if errors.errors:
+            errors.raise_if_any()
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(str(exc), source=source) from None
+    root.finish()
+    errors.raise_if_any()
+    if problem is None:  # pragma: no cover - every None path records an error
+        raise ConfigError("could not build the problem", source=source)
+    return problem
+
+
+def _build(root: Section, path: Path, source: str):
+    meta = root.section("problem")
+    name = kind = None
+    description, seed, methods = "", 0, None
+    if meta is not None:
+        name = meta.string("name", required=False, default=path.stem)
+        kind = meta.string("kind", choices=KINDS)
+        description = meta.string("description", required=False, default="")
+        seed = meta.integer("seed", required=False, default=0, minimum=0)
+        raw_methods = meta.raw("methods")
+        if raw_methods is not None:
+            if not isinstance(raw_methods, list) or not all(m in METHOD_NAMES for m in raw_methods):
+                meta.error("methods", f"expected a list of method names from {', '.join(METHOD_NAMES)}, "
+                                      f"got {raw_methods!r}")
+            else:
+                methods = list(raw_methods)
+        meta.finish()
+    robot = _robot(root, path)
+    tool_section = root.section("tool")
+    tool = tool_from_section(tool_section) if tool_section is not None else None
+    workpiece = _workpiece(root)
+    objective = _objective(root, kind)
+    constraints, customs = _constraints(root)
+    settings = _settings(root)
+    task, spin = None, "fixed"
+    if kind == "milling_path":
+        task = _milling_task(root, path, workpiece)
+    elif kind == "dwell_point":
+        task, spin = _dwell_task(root, workpiece)
+    elif kind == "polishing_raster":
+        task = _raster_task(root, workpiece)
+    if root.errors.errors or any(v is None for v in (robot, tool, task, objective, constraints)):
+        return None
+    if methods is not None:
+        settings["_methods"] = methods
+    try:
+        return Problem(robot.with_tool(tool), task, objective, constraints, tuple(customs), (),
+                       name=name, spin=spin, settings=settings, source=str(path), seed=seed,
+                       description=description)
+    except NlpplanError as exc:
+        raise ConfigError(str(exc), source=source) from None
+
+
+def _robot(root: Section, path: Path):
+    sec = root.section("robot")
+    if sec is None:
+        return None
+    robot = None
+    if sec.has("builtin"):
+        name = sec.string("builtin", choices=list(BUILTIN_ROBOTS))
+        robot = load_robot(name) if name else None
+    elif sec.has("file"):
+        file = sec.string("file")
+        if file:
+            target = (path.parent / file).resolve()
+            try:
+                robot = load_robot(target)
+            except ConfigError as exc:
+                sec.error("file", str(exc))
+    elif sec.has("kinematics"):
+        robot = robot_from_section(sec)
+    else:
+        sec.error(None, "give builtin = '<name>' (one of " + ", ".join(BUILTIN_ROBOTS)
+                  + "), file = 'robot.toml', or an inline robot table")
+    limits = sec.section("process_limits_deg", required=False)
+    if limits is not None and robot is not None:
+        extra = np.full((6, 2), np.nan)
+        for j in range(6):
+            key = f"q{j + 1}"
+            if limits.has(key):
+                values = limits.numbers(key, 2, unit="deg")
+                if values is not None:
+                    if not values[0] < values[1]:
+                        limits.error(key, f"min {values[0]:g} deg must be below max {values[1]:g} deg")
+                    else:
+                        extra[j] = np.radians(values)
+        limits.finish()
+        if not root.errors.errors:
+            robot = robot.with_joint_limits(extra)
+            for j in range(6):
+                lo, hi = robot.joint_limits[j]
+                if not lo < hi:
+                    limits.error(f"q{j + 1}", "process limits do not overlap the robot's joint limits")
+    sec.finish()
+    return robot
+
+
+def _workpiece(root: Section):
+    from .tasks import WorkpieceFrame
+
+    sec = root.section("workpiece", required=False)
+    if sec is None:
+        return None
+    translation = sec.numbers("translation_mm", 3, unit="mm", required=False, default=(0, 0, 0))
+    rpy = sec.numbers("rpy_deg", 3, unit="deg", required=False, default=(0, 0, 0))
+    sec.finish()
+    if translation is None or rpy is None:
+        return None
+    return WorkpieceFrame.from_mm_rpy_deg(translation, rpy)
+
+
+def _objective(root: Section, kind):
+    sec = root.section("objective", required=False)
+    default = "csf" if kind == "milling_path" else "normal_compliance"
+    if sec is None:
+        return Objective(default)
+    index = sec.string("index", required=False, default=default, choices=["csf", "normal_compliance", "deflection"])
+    at = sec.string("compliance_at", required=False, default="tcp", choices=["tcp", "flange"])
+    weights = sec.section("weights", required=False)
+    wa, wn, wf = 1.0, 1.0, 0.0
+    if weights is not None:
+        wa = weights.number("axial", required=False, default=1.0, nonnegative=True)
+        wn = weights.number("normal", required=False, default=1.0, nonnegative=True)
+        wf = weights.number("feed", required=False, default=0.0, nonnegative=True)
+        weights.finish()
+    sec.finish()
+    if index is None or at is None or any(v is None for v in (wa, wn, wf)):
+        return None
+    return Objective(index, wa, wn, wf, at)
+
+
+def _constraints(root: Section):
+    sec = root.section("constraints", required=False)
+    if sec is None:
+        return Constraints(), []
+    la = sec.number("La_max", required=False, default=math.inf, minimum=1.0)
+    lb = sec.number("Lb_min", required=False, default=0.0, minimum=0.0, maximum=0.999)
+    smooth = sec.raw("smoothness", 1.0)
+    if smooth is not None and smooth is not False:
+        smooth = sec.number("smoothness", required=False, default=1.0, positive=True, maximum=1.0)
+    else:
+        smooth = None
+    length = sec.number("characteristic_length_mm", required=False, default=1000.0, positive=True, unit="mm")
+    customs = []
+    for item in sec.sections("custom", required=False):
+        c = _custom(item)
+        item.finish()
+        if c is not None:
+            customs.append(c)
+    sec.finish()
+    if la is None or lb is None or length is None:
+        return None, customs
+    return Constraints(la, lb, smooth if smooth is not False else None, length * 1e-3), customs
+
+
+def _custom(sec: Section):
+    name = sec.string("name")
+    quantity = sec.string("quantity", choices=[f"q{j}_deg" for j in range(1, 7)]
+                          + [k for k in CUSTOM_QUANTITIES if k != "q_deg"])
+    use_abs = sec.boolean("abs", default=False)
+    lo = sec.number("min", required=False, default=None)
+    hi = sec.number("max", required=False, default=None)
+    if name is None or quantity is None:
+        return None
+    if lo is None and hi is None:
+        sec.error(None, "give min, max or both")
+        return None
+    if lo is not None and hi is not None and not lo <= hi:
+        sec.error("min", f"min {lo:g} must not exceed max {hi:g}")
+        return None
+    joint = int(quantity[1]) - 1 if quantity.startswith("q") and quantity.endswith("_deg") else 0
+    key = "q_deg" if quantity.startswith("q") and quantity.endswith("_deg") else quantity
+    build, scale, _ = CUSTOM_QUANTITIES[key]
+    import casadi as ca
+
+    def fn(ctx, build=build, joint=joint, use_abs=use_abs):
+        expr = build(ctx, joint)
+        return ca.fabs(expr) if use_abs else expr
+
+    return CustomConstraint(name, fn, -math.inf if lo is None else lo * scale,
+                            math.inf if hi is None else hi * scale)
+
+
+def _settings(root: Section) -> dict:
+    sec = root.section("methods", required=False)
+    settings: dict = {}
+    if sec is None:
+        return settings
+    from .solvers import method_options
+
+    for method in METHOD_NAMES:
+        sub = sec.section(method, required=False)
+        if sub is None:
+            continue
+        allowed = [o for o in method_options(method) if o not in ("log_file", "initial_q")]
+        opts = {}
+        for key, value in sub.data.items():
+            if key in allowed:
+                sub.raw(key)
+                if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+                    sub.error(key, f"expected a number or a string, got {value!r}")
+                    continue
+                opts[key] = value
+        sub.finish(extra_known=allowed)
+        settings[method] = opts
+    sec.finish()
+    return settings
+
+
+def _force_components(root: Section):
+    from .process.milling import MillingCoefficients, average_forces
+
+    sec = root.section("milling")
+    if sec is None:
+        return None, None
+    teeth = sec.integer("teeth", minimum=1)
+    diameter = sec.number("diameter_mm", positive=True, unit="mm")
+    rpm = sec.number("spindle_rpm", positive=True, unit="rpm")
+    ae = sec.number("ae_mm", positive=True, unit="mm")
+    ap = sec.number("ap_mm", positive=True, unit="mm")
+    vf = sec.number("feed_mm_per_s", positive=True, unit="mm/s")
+    mode = sec.string("mode", required=False, default="down", choices=["down", "up"])
+    coeff = None
+    raw = sec.raw("coefficients", "seed001_table3_mean")
+    if raw == "seed001_table3_mean":
+        coeff = MillingCoefficients.from_table3_mean()
+    elif isinstance(raw, dict):
+        c = Section(raw, sec.source, sec.key_path("coefficients"), sec.errors)
+        values = {}
+        for name, unit, scale in (("Ktc", "N_per_mm2", 1e6), ("Kte", "N_per_mm", 1e3), ("Krc", "N_per_mm2", 1e6),
+                                  ("Kre", "N_per_mm", 1e3), ("Kac", "N_per_mm2", 1e6), ("Kae", "N_per_mm", 1e3)):
+            v = c.number(f"{name}_{unit}")
+            values[name] = None if v is None else v * scale
+        c.finish()
+        if all(v is not None for v in values.values()):
+            coeff = MillingCoefficients(**values)
+    else:
+        sec.error("coefficients", f"expected 'seed001_table3_mean' or a table of Ktc_N_per_mm2 ..., got {raw!r}")
+    sec.finish()
+    if any(v is None for v in (teeth, diameter, rpm, ae, ap, vf, mode, coeff)):
+        return None, None
+    if ae > diameter:
+        sec.error("ae_mm", f"radial depth {ae:g} mm exceeds the cutter diameter {diameter:g} mm")
+        return None, None
+    try:
+        F = average_forces(coeff.as_dict(), teeth, diameter * 1e-3, rpm, ae * 1e-3, ap * 1e-3, vf * 1e-3, mode=mode)
+    except NlpplanError as exc:
+        sec.error(None, str(exc))
+        return None, None
+    return F, vf * 1e-3
+
+
+def _milling_task(root: Section, path: Path, workpiece):
+    from .tasks import linear_path, milling_task
+
+    F, vf = _force_components(root)
+    sec = root.section("path")
+    if sec is None:
+        return None
+    if sec.has("csv"):
+        from .tasks import milling_task_from_cl, read_cl_csv
+
+        file = sec.string("csv")
+        sec.finish()
+        if file is None or F is None:
+            return None
+        try:
+            cl = read_cl_csv(path.parent / file)
+            return milling_task_from_cl(cl, feed_speed=None if cl_has_feed(cl) else vf,
+                                        force_components=F, workpiece=workpiece)
+        except NlpplanError as exc:
+            sec.error("csv", str(exc))
+            return None
+    start = sec.numbers("start_mm", 3, unit="mm")
+    end = sec.numbers("end_mm", 3, unit="mm")
+    n_points = sec.integer("points", required=False, default=None, minimum=2)
+    spacing = sec.number("spacing_mm", required=False, default=None, positive=True, unit="mm")
+    axis = sec.numbers("cutter_axis", 3)
+    feed = sec.numbers("feed_direction", 3, required=False, default=None)
+    sec.finish()
+    if (n_points is None) == (spacing is None):
+        sec.error(None, "give exactly one of points or spacing_mm")
+        return None
+    if any(v is None for v in (start, end, axis, F)) or (start is not None and end is not None and np.allclose(start, end)):
+        if start is not None and end is not None and np.allclose(start, end):
+            sec.error("end_mm", "the path has zero length (start_mm == end_mm)")
+        return None
+    if np.linalg.norm(axis) < 1e-12:
+        sec.error("cutter_axis", "must be a non-zero vector")
+        return None
+    try:
+        pos = linear_path(units.mm_to_m(start), units.mm_to_m(end), n_points=n_points,
+                          spacing=None if spacing is None else spacing * 1e-3)
+        if workpiece is not None:
+            pos = workpiece.to_base_points(pos)
+            axis = workpiece.to_base_vectors(axis)
+            feed = None if feed is None else workpiece.to_base_vectors(feed)
+        return milling_task(pos, np.asarray(axis, float) / np.linalg.norm(axis), feed_speed=vf,
+                            feed_dirs=feed, force_components=F)
+    except NlpplanError as exc:
+        sec.error(None, str(exc))
+        return None
+
+
+def cl_has_feed(cl) -> bool:
+    return getattr(cl, "feed_speed", None) is not None
+
+
+def _dwell_section(sec: Section):
+    precession = sec.number("precession_deg", positive=True, maximum=89.0, unit="deg")
+    radius = sec.number("bonnet_radius_mm", positive=True, unit="mm")
+    compression = sec.number("compression_mm", required=False, default=0.0, nonnegative=True, unit="mm")
+    force = sec.number("normal_force_N", nonnegative=True, unit="N")
+    return precession, radius, compression, force
+
+
+def _dwell_task(root: Section, workpiece):
+    from .tasks import DwellPoint, dwell_task
+
+    sec = root.section("dwell")
+    if sec is None:
+        return None, "fixed"
+    point = sec.numbers("point_mm", 3, unit="mm")
+    normal = sec.numbers("normal", 3)
+    precession, radius, compression, force = _dwell_section(sec)
+    spin = sec.string("spin", required=False, default="fixed", choices=["fixed", "free"])
+    sec.finish()
+    if any(v is None for v in (point, normal, precession, radius, compression, force, spin)):
+        return None, "fixed"
+    if workpiece is not None:
+        point = workpiece.to_base_points(point * 1e-3) * 1e3
+        normal = workpiece.to_base_vectors(normal)
+    try:
+        dwell = DwellPoint.from_mm_deg(point, normal, precession, radius, force, compression_mm=compression)
+        return dwell_task([dwell]), spin
+    except NlpplanError as exc:
+        sec.error(None, str(exc))
+        return None, "fixed"
+
+
+def _raster_task(root: Section, workpiece):
+    from .tasks import polishing_raster
+
+    sec = root.section("raster")
+    if sec is None:
+        return None
+    points = sec.matrix("points_mm", 3, unit="mm")
+    normal = sec.numbers("normal", 3)
+    precession, radius, compression, force = _dwell_section(sec)
+    vf = sec.number("feed_mm_per_s", positive=True, unit="mm/s")
+    sec.finish()
+    if any(v is None for v in (points, normal, precession, radius, compression, force, vf)):
+        return None
+    pts = points * 1e-3
+    if workpiece is not None:
+        pts = workpiece.to_base_points(pts)
+        normal = workpiece.to_base_vectors(normal)
+    try:
+        return polishing_raster(pts, np.asarray(normal, float), precession=math.radians(precession),
+                                bonnet_radius=radius * 1e-3, normal_force=force,
+                                compression=compression * 1e-3, feed_speed=vf * 1e-3)
+    except NlpplanError as exc:
+        sec.error(None, str(exc))
+        return None
