@@ -1,0 +1,906 @@
+"""Results on disk: ``summary.json``, one CSV per method, PNG plots and ``report.md``.
+
+:func:`write_results` turns the Solutions of one problem (SI) into a results directory in report
+units, whose file and column names carry the unit (``csf_um``, ``k_n_N_per_mm``, ``q3_deg``).
+:func:`rebuild_report` regenerates ``report.md`` and every plot from the saved files alone, so
+``nlpplan report <dir>`` needs neither the problem nor the robot.
+
+Layout of a results directory::
+
+    summary.json             problem, per-method status/objective/timings/options, versions
+    <method>.csv             per point: angle, joints, indices (one per method that has postures)
+    sweep.csv                dwell point only: best feasible objective per 1° of α
+    objective_per_point.png  paths and rasters: the objective per point, every method
+    angle_sequence.png       paths and rasters: the redundant angle per point, every method
+    sweep.png                dwell point only: k_n (or the objective) vs α, methods marked
+    compliance_ellipsoid.png translational compliance at the best optimum vs a conventional posture
+    report.md                ties the above together
+
+Every write builds a fresh directory beside the target and swaps it in whole, so a reader never
+sees a mix of two runs and a failed write leaves the previous results as they were.
+
+Numbers in CSVs are written with ``%.9g`` in a fixed column order and carry no timestamp: the
+same Solution gives byte-identical CSVs. Timings and the date live only in ``summary.json``
+(and the table of ``report.md``). JSON holds no NaN or infinity: such values are ``null``
+(an infinite bound is "no bound").
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import re
+import shlex
+import shutil
+import tempfile
+import uuid
+import warnings
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .errors import ConfigError, ModelError
+from .problem import REPORT_COLUMNS
+from .result import Solution
+from .units import m_to_mm, rad_to_deg
+
+__all__ = ["CSV_FLOAT_FORMAT", "FORMAT_NAME", "FORMAT_VERSION", "csv_frame", "rebuild_report",
+           "write_results"]
+
+FORMAT_NAME = "nlpplan-results"
+FORMAT_VERSION = 1
+CSV_FLOAT_FORMAT = "%.9g"
+SUMMARY = "summary.json"
+REPORT = "report.md"
+SWEEP_CSV = "sweep.csv"
+SWEEP_STEP_DEG = 1.0  #: α grid of the dwell-point sweep and of the conventional posture
+
+PLOT_OBJECTIVE = "objective_per_point.png"
+PLOT_ANGLES = "angle_sequence.png"
+PLOT_SWEEP = "sweep.png"
+PLOT_ELLIPSOID = "compliance_ellipsoid.png"
+PLOTS = (PLOT_OBJECTIVE, PLOT_ANGLES, PLOT_SWEEP, PLOT_ELLIPSOID)
+
+_UM = 1e6  # metres -> micrometres (also m/N -> µm/N)
+_N_PER_MM = 1e-3  # N/m -> N/mm
+_RESERVED = {Path(SUMMARY).stem, Path(SWEEP_CSV).stem, Path(REPORT).stem}
+_METHOD_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+#: Objective index -> (report unit, SI unit, factor SI -> report unit, label for reports).
+OBJECTIVE_UNITS = {
+    "csf": ("um", "m", _UM, "C_sf (µm)"),
+    "normal_compliance": ("um_per_N", "m/N", _UM, "normal compliance nᵀcn (µm/N)"),
+    "deflection": ("um", "m", _UM, "deflection |c F| (µm)"),
+}
+
+#: Per-point SI column of ``Solution.table`` -> (CSV column, factor SI -> report unit, unit).
+#: A factor of ``None`` means rad -> deg through :func:`nlpplan.units.rad_to_deg`.
+#: ``objective`` is named by the objective index (see :data:`OBJECTIVE_UNITS`).
+INDEX_COLUMNS = {
+    "csf": ("csf_um", _UM, "um"),
+    "k_n": ("k_n_N_per_mm", _N_PER_MM, "N/mm"),
+    "oeo_axial": ("oeo_axial_um_per_N", _UM, "um/N"),
+    "oeo_normal": ("oeo_normal_um_per_N", _UM, "um/N"),
+    "oeo_feed": ("oeo_feed_um_per_N", _UM, "um/N"),
+    "La": ("La", 1.0, "1"),
+    "Lb": ("Lb", 1.0, "1"),
+    "deflection_x": ("deflection_x_um", _UM, "um"),
+    "deflection_y": ("deflection_y_um", _UM, "um"),
+    "deflection_z": ("deflection_z_um", _UM, "um"),
+    "deflection_axial": ("deflection_axial_um", _UM, "um"),
+    "deflection_normal": ("deflection_normal_um", _UM, "um"),
+    "deflection_feed": ("deflection_feed_um", _UM, "um"),
+    "deflection_norm": ("deflection_norm_um", _UM, "um"),
+    "position_error": ("position_error_um", _UM, "um"),
+    "axis_error": ("axis_error_deg", None, "deg"),
+}
+
+_ANGLE = {"path": ("gamma", "γ"), "dwell": ("alpha", "α"), "raster": ("alpha", "α")}
+
+
+# ---------------------------------------------------------------------------------------------
+# public API
+# ---------------------------------------------------------------------------------------------
+def write_results(out_dir, problem, runs: Mapping[str, object], *, command=None,
+                  problem_text: str | None = None) -> Path:
+    """Write the results of ``runs`` on ``problem`` into the directory ``out_dir``.
+
+    ``runs`` maps a method name to its :class:`~nlpplan.result.Solution`, or to a failure
+    record ``{"status": "infeasible" | "solver_failed" | ..., "message": str}`` for a method
+    that raised; the dict order is the report order. ``command`` (a string or an argv list) and
+    ``problem_text`` (the problem file's TOML text, kept verbatim) go into ``summary.json``.
+
+    ``out_dir`` is replaced as a whole (parents are created): files of an earlier run never
+    survive. An existing non-empty directory that holds no ``summary.json`` is refused, so a
+    wrong path cannot wipe unrelated files. Returns the absolute path of ``out_dir``.
+    """
+    _check_column_map()
+    runs = _check_runs(runs)
+    target = _results_target(out_dir)
+    display = str(out_dir)
+
+    def populate(tmp: Path) -> None:
+        summary = _summary(problem, runs, command, problem_text)
+        for method, run in runs.items():
+            if isinstance(run, Solution) and run.table is not None:
+                frame = csv_frame(problem, run)
+                frame.to_csv(tmp / f"{method}.csv", index=False, float_format=CSV_FLOAT_FORMAT,
+                             lineterminator="\n", na_rep="nan")
+        ladder = None
+        if problem.kind == "dwell":
+            ladder = _sweep_ladder(problem, None)
+            _sweep_frame(problem, ladder).to_csv(tmp / SWEEP_CSV, index=False,
+                                                 float_format=CSV_FLOAT_FORMAT, lineterminator="\n",
+                                                 na_rep="nan")
+            summary["files"]["sweep"] = SWEEP_CSV
+        summary["ellipsoid"] = _ellipsoid_data(problem, runs, summary["best_method"], ladder)
+        _write_text(tmp / SUMMARY, json.dumps(_json_clean(summary), indent=2, ensure_ascii=False,
+                                              allow_nan=False) + "\n")
+        _render(tmp, display)
+
+    _replace_directory(target, populate)
+    return target
+
+
+def rebuild_report(out_dir) -> Path:
+    """Regenerate ``report.md`` and the plots of ``out_dir`` from its saved files only.
+
+    Reads ``summary.json``, the method CSVs and ``sweep.csv``; the directory is replaced
+    atomically like :func:`write_results`. Raises :class:`~nlpplan.errors.ConfigError` naming
+    the file when ``summary.json`` (or a CSV it lists) is missing or unreadable.
+    """
+    target = Path(out_dir).expanduser().resolve()
+    _load(target)  # fail before copying anything
+    _replace_directory(target, lambda tmp: _render(tmp, str(out_dir)), seed_from=target)
+    return target
+
+
+def csv_frame(problem, solution: Solution):
+    """The per-point table of ``solution`` in report units, in the CSV's column order.
+
+    ``point`` (the problem's point index), ``angle_deg`` (γ or α), ``q1_deg``..``q6_deg``, the
+    objective (``objective_um`` or ``objective_um_per_N``), then every index of
+    :data:`~nlpplan.problem.REPORT_COLUMNS` with its unit in the name.
+    """
+    import pandas as pd
+
+    table = solution.table
+    if table is None:
+        raise ModelError(f"method {solution.method!r} has no postures to tabulate "
+                         f"(status {solution.status!r})")
+    _check_column_map()
+    n = len(table)
+    points = np.asarray(table["point"], dtype=int)
+    knots = solution.extra.get("knots") if isinstance(solution.extra, dict) else None
+    if knots is not None and len(knots) == n:
+        points = np.asarray(knots, dtype=int)  # DP on knots: the real point indices
+    columns = {"point": points, "angle_deg": rad_to_deg(table["angle"].to_numpy())}
+    for j in range(1, 7):
+        columns[f"q{j}_deg"] = rad_to_deg(table[f"q{j}"].to_numpy())
+    unit, _, factor, _ = OBJECTIVE_UNITS[problem.objective.index]
+    columns[f"objective_{unit}"] = table["objective"].to_numpy() * factor
+    for name in REPORT_COLUMNS:
+        if name == "objective":
+            continue
+        column, scale, _ = INDEX_COLUMNS[name]
+        values = table[name].to_numpy(dtype=float)
+        columns[column] = rad_to_deg(values) if scale is None else values * scale
+    return pd.DataFrame(columns)
+
+
+# ---------------------------------------------------------------------------------------------
+# input checks
+# ---------------------------------------------------------------------------------------------
+def _check_column_map() -> None:
+    missing = [c for c in REPORT_COLUMNS if c != "objective" and c not in INDEX_COLUMNS]
+    if missing:
+        raise ModelError(f"nlpplan.report.INDEX_COLUMNS has no report unit for the table "
+                         f"column(s) {missing} of nlpplan.problem.REPORT_COLUMNS")
+
+
+def _check_runs(runs) -> dict:
+    if not isinstance(runs, Mapping):
+        raise ModelError(f"runs must be a dict method -> Solution or failure record, got "
+                         f"{type(runs).__name__}")
+    out = {}
+    for method, run in runs.items():
+        if not isinstance(method, str) or not _METHOD_NAME.fullmatch(method):
+            raise ModelError(f"method name {method!r} cannot name a file: use letters, digits, "
+                             "'_', '-' and '.' only")
+        if method.lower() in _RESERVED:
+            raise ModelError(f"method name {method!r} clashes with the file {method}.csv/.json/.md "
+                             f"of the results layout; reserved: {sorted(_RESERVED)}")
+        if isinstance(run, Solution):
+            out[method] = run
+            continue
+        if not isinstance(run, Mapping):
+            raise ModelError(f"runs[{method!r}]: expected a Solution or a failure record dict, "
+                             f"got {type(run).__name__}")
+        bad = [k for k in ("status", "message") if not isinstance(run.get(k), str)]
+        if bad:
+            raise ModelError(f"runs[{method!r}]: a failure record needs string 'status' and "
+                             f"'message'; missing or not a string: {bad} (got {dict(run)!r})")
+        out[method] = dict(run)
+    return out
+
+
+def _results_target(out_dir) -> Path:
+    target = Path(out_dir).expanduser().resolve()
+    if target.exists() and not target.is_dir():
+        raise ConfigError("exists and is not a directory; choose another results directory",
+                          source=str(out_dir))
+    if target.is_dir() and any(target.iterdir()) and not (target / SUMMARY).is_file():
+        raise ConfigError(f"refusing to replace a non-empty directory that holds no {SUMMARY} "
+                          "(it does not look like an nlpplan results directory); choose a new or "
+                          "empty directory", source=str(out_dir))
+    return target
+
+
+# ---------------------------------------------------------------------------------------------
+# summary.json
+# ---------------------------------------------------------------------------------------------
+def _summary(problem, runs: dict, command, problem_text) -> dict:
+    index = problem.objective.index
+    unit, unit_si, factor, label = OBJECTIVE_UNITS[index]
+    angle_name, angle_symbol = _ANGLE[problem.kind]
+    cons = problem.constraints
+    tool = problem.robot.tool
+    if command is not None and not isinstance(command, str):
+        command = shlex.join(str(part) for part in command)
+    summary = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "command": command,
+        "problem": {
+            "name": problem.name,
+            "description": problem.description,
+            "kind": problem.kind,
+            "task_kind": problem.task.kind,
+            "source": None if problem.source is None else str(problem.source),
+            "problem_text": problem_text,
+            "robot": problem.robot.name,
+            "tool": tool.name if tool is not None else None,
+            "n_points": int(problem.n_points),
+            "seed": int(problem.seed),
+            "spin": problem.spin,
+            "angle": {"name": angle_name, "symbol": angle_symbol, "unit": "deg"},
+            "objective": {"index": index, "unit": unit, "unit_SI": unit_si, "label": label,
+                          "csv_column": f"objective_{unit}",
+                          "weight_axial": problem.objective.weight_axial,
+                          "weight_normal": problem.objective.weight_normal,
+                          "weight_feed": problem.objective.weight_feed,
+                          "compliance_at": problem.objective.compliance_at,
+                          "custom_terms": [t.name for t in problem.custom_objectives]},
+            "constraints": {"La_max": cons.La_max, "Lb_min": cons.Lb_min,
+                            "smoothness": cons.smoothness,
+                            "characteristic_length_m": cons.characteristic_length,
+                            "custom": [{"name": c.name, "lower_SI": c.lower, "upper_SI": c.upper}
+                                       for c in problem.custom_constraints]},
+        },
+        "csv_columns": _csv_units(unit),
+        "methods": {},
+        "best_method": None,
+        "improvement_percent": {},
+        "files": {"csv": {}, "sweep": None},
+        "versions": _versions(),
+    }
+    for method, run in runs.items():
+        entry = _method_entry(problem, method, run, factor, unit, unit_si)
+        summary["methods"][method] = entry
+        if entry["csv"]:
+            summary["files"]["csv"][method] = entry["csv"]
+    best = _best_method(summary["methods"])
+    summary["best_method"] = best
+    if best is not None:
+        summary["improvement_percent"] = _improvements(summary["methods"], best, problem.kind)
+    return summary
+
+
+def _method_entry(problem, method, run, factor, unit, unit_si) -> dict:
+    if not isinstance(run, Solution):
+        details = {k: v for k, v in run.items() if k not in ("status", "message")}
+        safe, dropped = _json_options(details)
+        return {"type": "failure", "status": run["status"], "success": False,
+                "message": run["message"], "objective": None, "comparable": False,
+                "points_solved": 0, "nit": None, "nfev": None, "timings_s": {}, "options": {},
+                "warnings": [], "violations_SI": {}, "details": safe, "details_dropped": dropped,
+                "csv": None}
+    sol = run
+    options, dropped = _json_options(sol.options)
+    solved = 0 if sol.table is None else len(sol.table)
+    fun = float(sol.fun)
+    objective = {"value": fun * factor, "unit": unit, "value_SI": fun, "unit_SI": unit_si}
+    if problem.task.kind == "polishing" and sol.table is not None:
+        k_n = sol.table["k_n"].to_numpy(dtype=float)
+        if problem.kind == "dwell":
+            objective["normal_compliance_um_per_N"] = float(_UM / k_n[0])
+            objective["k_n_N_per_mm"] = float(k_n[0] * _N_PER_MM)
+        else:
+            objective["normal_compliance_sum_um_per_N"] = float(np.sum(_UM / k_n))
+            objective["k_n_min_N_per_mm"] = float(np.min(k_n) * _N_PER_MM)
+    return {"type": "solution", "status": sol.status, "success": bool(sol.success),
+            "message": sol.message, "objective": objective,
+            "comparable": bool(solved == problem.n_points), "points_solved": solved,
+            "nit": int(sol.nit), "nfev": int(sol.nfev),
+            "timings_s": {str(k): float(v) for k, v in sol.timings.items()},
+            "options": options, "options_dropped": dropped,
+            "warnings": [str(w) for w in sol.warnings],
+            "violations_SI": {str(k): float(v) for k, v in sol.violations.items()},
+            "csv": f"{method}.csv" if sol.table is not None else None}
+
+
+def _best_method(methods: dict) -> str | None:
+    best, best_value = None, math.inf
+    for method, entry in methods.items():
+        if entry["type"] != "solution" or not entry["success"] or not entry["comparable"]:
+            continue
+        value = entry["objective"]["value_SI"]
+        if math.isfinite(value) and value < best_value:
+            best, best_value = method, value
+    return best
+
+
+def _improvements(methods: dict, best: str, kind: str) -> dict:
+    """Per other successful method: % reduction of the objective (dwell: and % gain of k_n)."""
+    ref = methods[best]["objective"]
+    out = {}
+    for method, entry in methods.items():
+        if method == best or entry["type"] != "solution" or not entry["success"] \
+                or not entry["comparable"]:
+            continue
+        other = entry["objective"]
+        if not other["value_SI"] > 0:
+            continue
+        item = {"objective_reduction": 100.0 * (other["value_SI"] - ref["value_SI"]) / other["value_SI"]}
+        if kind == "dwell" and "k_n_N_per_mm" in ref and other.get("k_n_N_per_mm"):
+            item["k_n_gain"] = 100.0 * (ref["k_n_N_per_mm"] / other["k_n_N_per_mm"] - 1.0)
+        out[method] = item
+    return out
+
+
+def _csv_units(objective_unit: str) -> dict:
+    """CSV column -> unit, in column order (``um`` = µm)."""
+    units = {"point": "index", "angle_deg": "deg"}
+    units.update({f"q{j}_deg": "deg" for j in range(1, 7)})
+    units[f"objective_{objective_unit}"] = objective_unit.replace("_per_", "/")
+    for name in REPORT_COLUMNS:
+        if name != "objective":
+            column, _, unit = INDEX_COLUMNS[name]
+            units[column] = unit
+    return units
+
+
+def _versions() -> dict:
+    out = {}
+    for name in ("nlpplan", "casadi", "numpy", "scipy", "pandas", "matplotlib"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    out["python"] = platform.python_version()
+    out["platform"] = platform.platform()
+    return out
+
+
+def _json_options(options) -> tuple[dict, list]:
+    """JSON-safe copy of an options dict and the keys dropped as not serialisable."""
+    safe, dropped = {}, []
+    for key, value in dict(options or {}).items():
+        try:
+            safe[str(key)] = _json_value(value)
+        except TypeError:
+            dropped.append(str(key))
+    return safe, dropped
+
+
+def _json_value(value):
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, np.ndarray):
+        return _json_value(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def _json_clean(value):
+    """Non-finite floats -> None throughout (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_clean(v) for v in value]
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# sweep and conventional posture (need the problem; saved so rebuilds need only files)
+# ---------------------------------------------------------------------------------------------
+def _sweep_ladder(problem, point: int | None):
+    from .ladder import angle_grid, build_ladder
+
+    points = None if point is None else [point]
+    return build_ladder(problem, angle_grid(math.radians(SWEEP_STEP_DEG)), points=points)
+
+
+def _sweep_frame(problem, ladder):
+    """Best feasible node cost per grid angle (report units); k_n = 1/cost for n^T c n."""
+    import pandas as pd
+
+    layer = ladder.layers[0]
+    best = np.full(ladder.angles.size, np.inf)
+    np.minimum.at(best, layer.angle_index, layer.cost)
+    best[~np.isfinite(best)] = np.nan
+    unit, _, factor, _ = OBJECTIVE_UNITS[problem.objective.index]
+    columns = {"angle_deg": rad_to_deg(ladder.angles), f"objective_{unit}": best * factor}
+    if problem.objective.index == "normal_compliance" and not problem.custom_objectives:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            columns["k_n_N_per_mm"] = np.where(best > 0, 1.0 / best, np.nan) * _N_PER_MM
+    return pd.DataFrame(columns)
+
+
+def _ellipsoid_data(problem, runs: dict, best: str | None, ladder) -> dict | None:
+    """Translational compliance (µm/N) at the best optimum and at the conventional posture."""
+    if best is None:
+        return None
+    sol = runs[best]
+    k = 0 if problem.n_points == 1 else problem.n_points // 2
+    at = problem.objective.compliance_at
+    _, _, factor, _ = OBJECTIVE_UNITS[problem.objective.index]
+    q_best = sol.q[k]
+    data = {"method": best, "point": int(k), "compliance_at": at,
+            "position_mm": m_to_mm(problem.points[k]).tolist(),
+            "optimum": _posture(problem, q_best, float(sol.gamma[k]),
+                                float(sol.table["objective"].iloc[k]) * factor, at),
+            "conventional": None, "grid_step_deg": SWEEP_STEP_DEG}
+    if ladder is None:
+        ladder = _sweep_ladder(problem, k)
+    layer = ladder.layers[0]
+    if layer.size:
+        angles = ladder.angles[layer.angle_index]
+        distance = np.abs(np.angle(np.exp(1j * angles)))
+        nearest = distance <= distance.min() + 1e-12
+        i = int(np.flatnonzero(nearest)[np.argmin(layer.cost[nearest])])
+        data["conventional"] = _posture(problem, layer.q[i], float(angles[i]),
+                                        float(layer.cost[i]) * factor, at)
+    return data
+
+
+def _posture(problem, q, angle: float, objective: float, at: str) -> dict:
+    C = np.asarray(problem.robot.compliance(q, at=at))[:3, :3] * _UM
+    C = 0.5 * (C + C.T)
+    return {"angle_deg": float(rad_to_deg(angle)), "q_deg": rad_to_deg(q).tolist(),
+            "objective": objective, "compliance_um_per_N": C.tolist(),
+            "principal_um_per_N": np.linalg.eigvalsh(C).tolist()}
+
+
+# ---------------------------------------------------------------------------------------------
+# rendering: report.md and plots, from the saved files only
+# ---------------------------------------------------------------------------------------------
+def _load(directory: Path):
+    import pandas as pd
+
+    path = directory / SUMMARY
+    if not path.is_file():
+        raise ConfigError(f"{SUMMARY} not found in {directory}: not an nlpplan results directory "
+                          "(write one with `nlpplan solve <problem.toml>`)", source=str(path))
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"cannot read {SUMMARY}: {exc}", source=str(path)) from None
+    if not isinstance(summary, dict) or summary.get("format") != FORMAT_NAME:
+        raise ConfigError(f"not an nlpplan results summary (expected \"format\": "
+                          f"\"{FORMAT_NAME}\")", source=str(path))
+    for key in ("problem", "methods", "files"):
+        if not isinstance(summary.get(key), dict):
+            raise ConfigError(f"missing or malformed key {key!r}", source=str(path))
+    frames = {}
+    for method, name in summary["files"].get("csv", {}).items():
+        frames[method] = _read_csv(directory / name, pd)
+    sweep = None
+    if summary["files"].get("sweep"):
+        sweep = _read_csv(directory / summary["files"]["sweep"], pd)
+    return summary, frames, sweep
+
+
+def _read_csv(path: Path, pd):
+    if not path.is_file():
+        raise ConfigError("listed in summary.json but missing", source=str(path))
+    try:
+        return pd.read_csv(path)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"cannot read CSV: {exc}", source=str(path)) from None
+
+
+def _render(directory: Path, display: str) -> None:
+    summary, frames, sweep = _load(directory)
+    for name in PLOTS + (REPORT,):
+        with contextlib.suppress(FileNotFoundError):
+            (directory / name).unlink()
+    prob = summary["problem"]
+    kind = prob["kind"]
+    plots = []
+    if kind in ("path", "raster") and frames:
+        plot_objective_per_point(directory / PLOT_OBJECTIVE, frames, summary)
+        plots.append((PLOT_OBJECTIVE, "Objective per point", _caption_objective(summary)))
+        plot_angle_sequence(directory / PLOT_ANGLES, frames, summary)
+        plots.append((PLOT_ANGLES, "Redundant angle per point", _caption_angles(summary)))
+    if kind == "dwell" and sweep is not None:
+        plot_sweep(directory / PLOT_SWEEP, sweep, frames, summary)
+        plots.append((PLOT_SWEEP, "Sweep of the redundant angle", _caption_sweep(summary, sweep)))
+    if summary.get("ellipsoid"):
+        plot_compliance_ellipsoids(directory / PLOT_ELLIPSOID, summary["ellipsoid"], summary)
+        plots.append((PLOT_ELLIPSOID, "Translational compliance ellipsoid",
+                      _caption_ellipsoid(summary)))
+    _write_text(directory / REPORT, _report_markdown(summary, plots, display))
+
+
+def _new_figure(width: float, height: float):
+    # The object-oriented API on the Agg canvas: no pyplot, no global backend switch.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _point_axis(ax) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("point")
+
+
+def _save(fig, path: Path) -> None:
+    fig.savefig(path, format="png", metadata={"Software": None})
+
+
+def _objective_label(summary) -> tuple[str, str]:
+    obj = summary["problem"]["objective"]
+    return obj["csv_column"], obj["label"]
+
+
+def plot_objective_per_point(path: Path, frames: Mapping, summary: dict) -> None:
+    """Paths and rasters: the objective (report units) per point, one line per method."""
+    column, label = _objective_label(summary)
+    fig = _new_figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    for method, frame in frames.items():
+        ax.plot(frame["point"], frame[column], marker="o", markersize=3, label=method)
+    _point_axis(ax)
+    ax.set_ylabel(label)
+    ax.set_title(f"{summary['problem']['name']}: objective per point")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_angle_sequence(path: Path, frames: Mapping, summary: dict) -> None:
+    """Paths and rasters: the redundant angle (deg, unwrapped) per point, one line per method."""
+    symbol = summary["problem"]["angle"]["symbol"]
+    fig = _new_figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    for method, frame in frames.items():
+        angles = frame["angle_deg"].to_numpy(dtype=float)
+        ax.plot(frame["point"], _unwrap_deg(angles), marker="o", markersize=3, label=method)
+    _point_axis(ax)
+    ax.set_ylabel(f"{symbol} (deg, unwrapped)")
+    ax.set_title(f"{summary['problem']['name']}: redundant angle {symbol} per point")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_sweep(path: Path, sweep, frames: Mapping, summary: dict) -> None:
+    """Dwell point: k_n (N/mm; else the objective) over α, every method's answer marked."""
+    symbol = summary["problem"]["angle"]["symbol"]
+    column, label = _sweep_quantity(summary, sweep)
+    fig = _new_figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    ax.plot(sweep["angle_deg"], sweep[column], color="0.4", linewidth=1.2,
+            label=f"best feasible posture per {SWEEP_STEP_DEG:g}°")
+    ax.axvline(0.0, color="0.6", linestyle=":", linewidth=1.0, label=f"conventional {symbol} = 0")
+    markers = "o^sDvP*X"
+    for i, (method, frame) in enumerate(frames.items()):
+        if column not in frame:
+            continue
+        ax.plot(_wrap_deg(frame["angle_deg"].to_numpy(dtype=float)), frame[column],
+                linestyle="none", marker=markers[i % len(markers)], markersize=8,
+                markerfacecolor="none", markeredgewidth=1.5, label=method)
+    ax.set_xlim(-180.0, 180.0)
+    ax.set_xlabel(f"{symbol} (deg)")
+    ax.set_ylabel(label)
+    ax.set_title(f"{summary['problem']['name']}: sweep of {symbol}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    _save(fig, path)
+
+
+def plot_compliance_ellipsoids(path: Path, ellipsoid: dict, summary: dict) -> None:
+    """{c f : |f| = 1 N} (µm/N) on the base xy, xz, yz planes: optimum vs conventional."""
+    symbol = summary["problem"]["angle"]["symbol"]
+    postures = [("optimum", f"{ellipsoid['method']} optimum", "-", "C0"),
+                ("conventional", f"conventional ({symbol} ≈ 0)", "--", "C3")]
+    fig = _new_figure(10.0, 3.8)
+    axes = fig.subplots(1, 3)
+    names = "xyz"
+    for ax, (i, j) in zip(axes, ((0, 1), (0, 2), (1, 2))):
+        for key, label, style, color in postures:
+            data = ellipsoid.get(key)
+            if not data:
+                continue
+            x, y = _projected_ellipse(np.asarray(data["compliance_um_per_N"]), i, j)
+            angle = data["angle_deg"]
+            ax.plot(x, y, style, color=color, label=f"{label}, {symbol} = {angle:.1f}°")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"{names[i]} (µm/N)")
+        ax.set_ylabel(f"{names[j]} (µm/N)")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize="small", loc="upper left")
+    fig.suptitle(f"{summary['problem']['name']}: translational compliance at point "
+                 f"{ellipsoid['point']} ({ellipsoid['compliance_at']})")
+    _save(fig, path)
+
+
+def _projected_ellipse(C: np.ndarray, i: int, j: int, n: int = 241):
+    """Boundary of the projection of {C u : |u| <= 1} on coordinates (i, j)."""
+    A = (C @ C.T)[np.ix_([i, j], [i, j])]
+    w, V = np.linalg.eigh(A)
+    L = V @ np.diag(np.sqrt(np.clip(w, 0.0, None)))
+    t = np.linspace(0.0, 2.0 * np.pi, n)
+    pts = L @ np.vstack([np.cos(t), np.sin(t)])
+    return pts[0], pts[1]
+
+
+def _sweep_quantity(summary, sweep) -> tuple[str, str]:
+    if "k_n_N_per_mm" in sweep:
+        return "k_n_N_per_mm", "normal stiffness k_n (N/mm)"
+    return _objective_label(summary)
+
+
+def _unwrap_deg(angles: np.ndarray) -> np.ndarray:
+    return rad_to_deg(np.unwrap(np.radians(angles)))
+
+
+def _wrap_deg(angles: np.ndarray) -> np.ndarray:
+    return (angles + 180.0) % 360.0 - 180.0
+
+
+# -- captions and report.md --------------------------------------------------------------------
+def _caption_objective(summary) -> str:
+    _, label = _objective_label(summary)
+    return (f"{label} at each point, per method (from the method CSVs). The summed objective is "
+            "what each method minimises.")
+
+
+def _caption_angles(summary) -> str:
+    angle = summary["problem"]["angle"]
+    return (f"The redundant angle {angle['symbol']} realised at each point, per method, in degrees; "
+            "unwrapped so that a turn through ±180° shows as continuous.")
+
+
+def _caption_sweep(summary, sweep) -> str:
+    symbol = summary["problem"]["angle"]["symbol"]
+    column, label = _sweep_quantity(summary, sweep)
+    how = "1 / (best feasible nᵀcn)" if column == "k_n_N_per_mm" else "the best feasible objective"
+    return (f"{label} over {symbol} on a {SWEEP_STEP_DEG:g}° grid: at each grid angle, {how} over "
+            "every IK branch that satisfies the constraints (gaps: no feasible posture; spin "
+            f"reference at 0). Markers: each method's answer. Data: `{SWEEP_CSV}`.")
+
+
+def _caption_ellipsoid(summary) -> str:
+    e = summary["ellipsoid"]
+    symbol = summary["problem"]["angle"]["symbol"]
+    opt = e["optimum"]
+    text = (f"Translational compliance c = C[:3,:3] at the {e['compliance_at']} of point "
+            f"{e['point']}: the displacement (µm) under a 1 N force of any direction, projected "
+            f"onto the base xy, xz and yz planes. Solid: the optimum of {e['method']} "
+            f"({symbol} = {opt['angle_deg']:.2f}°; principal compliances "
+            f"{_fmt_list(opt['principal_um_per_N'])} µm/N). ")
+    conv = e.get("conventional")
+    if conv:
+        text += (f"Dashed: a conventional posture, redundant angle {symbol} = 0, taken as the "
+                 f"feasible node of the {e['grid_step_deg']:g}° grid nearest {symbol} = 0 (here "
+                 f"{conv['angle_deg']:.2f}°) with the lowest cost among its IK branches "
+                 f"(principal compliances {_fmt_list(conv['principal_um_per_N'])} µm/N).")
+    else:
+        text += f"No feasible posture exists on the {e['grid_step_deg']:g}° grid for a conventional posture."
+    return text
+
+
+def _fmt_list(values) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+
+
+def _fmt(value, digits: int = 6) -> str:
+    if value is None:
+        return "—"
+    return f"{value:.{digits}g}"
+
+
+def _report_markdown(summary: dict, plots: list, display: str) -> str:
+    prob = summary["problem"]
+    obj = prob["objective"]
+    cons = prob["constraints"]
+    methods = summary["methods"]
+    best = summary["best_method"]
+    unit = obj["unit"].replace("um", "µm").replace("_per_", "/")
+    kind_text = {"path": f"milling path of {prob['n_points']} CL points (redundancy γ)",
+                 "dwell": "single polishing dwell point (redundancy α)",
+                 "raster": f"polishing raster of {prob['n_points']} dwell points (redundancy α)"}
+    lines = [f"# {prob['name']}: posture planning results", ""]
+    if prob.get("description"):
+        lines += [prob["description"], ""]
+    lines += [
+        f"- **Task**: {kind_text.get(prob['kind'], prob['kind'])}",
+        f"- **Robot / tool**: {prob['robot']} / {prob['tool']}",
+        f"- **Objective**: `{obj['index']}`, {obj['label']}, summed over the points "
+        f"(compliance at the {obj['compliance_at']})",
+        f"- **Constraints**: L_a ≤ {_bound(cons['La_max'], '∞')}, L_b ≥ {_bound(cons['Lb_min'], '0')}, "
+        f"smoothness δ = {_bound(cons['smoothness'], 'none (no bound)')}"
+        + "".join(f", {c['name']} ∈ [{_bound(c['lower_SI'], '−∞')}, {_bound(c['upper_SI'], '∞')}] (SI)"
+                  for c in cons.get("custom", [])),
+        f"- **Problem file**: {('`' + prob['source'] + '`') if prob.get('source') else '(none)'}; "
+        f"seed {prob['seed']}",
+        f"- **Written**: {summary.get('date')} with nlpplan {summary['versions'].get('nlpplan')}",
+        "",
+        "## Results",
+        "",
+    ]
+    dwell = prob["kind"] == "dwell"
+    header = ["method", f"objective ({unit})"] + (["k_n (N/mm)"] if dwell else []) + \
+        ["status", "success", "iterations", "evaluations", "time (s)"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for method, entry in methods.items():
+        name = f"**{method}**" if method == best else method
+        value = entry["objective"]["value"] if entry["objective"] else None
+        row = [name, _fmt(value)]
+        if dwell:
+            row.append(_fmt(entry["objective"].get("k_n_N_per_mm") if entry["objective"] else None))
+        total = entry["timings_s"].get("total")
+        row += [entry["status"], "yes" if entry["success"] else "no",
+                "—" if entry["nit"] is None else str(entry["nit"]),
+                "—" if entry["nfev"] is None else str(entry["nfev"]),
+                "—" if total is None else f"{total:.3f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    partial = [m for m, e in methods.items() if e["type"] == "solution" and not e["comparable"]
+               and e["points_solved"]]
+    if partial:
+        lines += [f"Not compared (solved on fewer than the {prob['n_points']} points): "
+                  + ", ".join(f"{m} ({methods[m]['points_solved']} points)" for m in partial), ""]
+    if best is None:
+        lines += ["No method succeeded (every status is listed above; messages below).", ""]
+    else:
+        lines += [f"Best method: **{best}** ({_fmt(methods[best]['objective']['value'])} {unit}).", ""]
+        improvements = summary.get("improvement_percent", {})
+        if improvements:
+            lines.append(f"Improvement of {best} over each baseline (objective reduction"
+                         + (", k_n gain" if dwell else "") + "):")
+            lines.append("")
+            for method, item in improvements.items():
+                text = f"- over {method}: {item['objective_reduction']:.4g} %"
+                if "k_n_gain" in item:
+                    text += f" lower nᵀcn, k_n {item['k_n_gain']:+.4g} %"
+                lines.append(text)
+            lines.append("")
+        others = [m for m in methods if m != best and m not in improvements and m not in partial]
+        if others:
+            lines += ["Not compared: " + ", ".join(f"{m} ({methods[m]['status']})" for m in others), ""]
+        conv = (summary.get("ellipsoid") or {}).get("conventional")
+        opt = (summary.get("ellipsoid") or {}).get("optimum")
+        if conv and opt and conv["objective"] and conv["objective"] > 0:
+            e = summary["ellipsoid"]
+            gain = 100.0 * (conv["objective"] - opt["objective"]) / conv["objective"]
+            lines += [f"At point {e['point']} the {best} optimum has objective {_fmt(opt['objective'])} "
+                      f"{unit} against {_fmt(conv['objective'])} {unit} for the conventional posture "
+                      f"({prob['angle']['symbol']} ≈ 0): {gain:.4g} % lower.", ""]
+    lines += ["## Messages", ""]
+    for method, entry in methods.items():
+        lines.append(f"- **{method}** ({entry['status']}): {entry['message']}")
+    lines += ["", "## Warnings", ""]
+    any_warning = False
+    for method, entry in methods.items():
+        for text in entry["warnings"]:
+            lines.append(f"- **{method}**: {text}")
+            any_warning = True
+        if entry.get("options_dropped"):
+            lines.append(f"- **{method}**: options not saved (not JSON-serialisable): "
+                         + ", ".join(entry["options_dropped"]))
+            any_warning = True
+    if not any_warning:
+        lines.append("None.")
+    lines += ["", "## Plots", ""]
+    if not plots:
+        lines += ["No plot: no method produced postures.", ""]
+    for name, title, caption in plots:
+        lines += [f"### {title}", "", f"![{title}]({name})", "", caption, ""]
+    lines += ["## Files", "",
+              f"- `{SUMMARY}`: problem, every method's status, objective (SI and report units), "
+              "iterations, timings, options, warnings and constraint violations; versions and date."]
+    for method, name in summary["files"].get("csv", {}).items():
+        lines.append(f"- `{name}`: {method}'s postures and indices per point (units in the column names).")
+    if summary["files"].get("sweep"):
+        lines.append(f"- `{summary['files']['sweep']}`: the sweep data.")
+    for name, title, _ in plots:
+        lines.append(f"- `{name}`: {title.lower()}.")
+    source = shlex.quote(prob["source"]) if prob.get("source") else "<problem.toml>"
+    lines += ["", "## Regenerate", "",
+              "Solve again (replaces this directory) and rebuild this report from the saved files:", "",
+              "```sh", f"nlpplan solve {source}", f"nlpplan report {shlex.quote(display)}",
+              "```", ""]
+    if summary.get("command"):
+        lines += [f"This run: `{summary['command']}`.", ""]
+    if prob.get("problem_text") is not None:
+        lines += [f"The problem file's text is stored verbatim in `{SUMMARY}` (`problem.problem_text`).", ""]
+    return "\n".join(lines)
+
+
+def _bound(value, unbounded: str) -> str:
+    """A bound as text; ``None`` (an infinite bound in JSON) as ``unbounded``."""
+    return unbounded if value is None else f"{value:g}"
+
+
+# ---------------------------------------------------------------------------------------------
+# atomic directory replacement
+# ---------------------------------------------------------------------------------------------
+def _write_text(path: Path, text: str) -> None:
+    with open(path, "w", encoding="utf-8", newline="\n") as handle:
+        handle.write(text)
+
+
+def _replace_directory(target: Path, populate: Callable[[Path], None], *,
+                       seed_from: Path | None = None) -> None:
+    """Build the new contents in a temporary sibling of ``target``, then swap it in whole.
+
+    The old directory is renamed aside, the new one renamed in, and the old one deleted. On any
+    exception the temporary directory is removed and ``target`` is left as it was.
+    """
+    parent = target.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=parent))
+    except OSError as exc:
+        raise ConfigError(f"cannot create the results directory: {exc}", source=str(target)) from exc
+    try:
+        if seed_from is not None:
+            shutil.copytree(seed_from, tmp, dirs_exist_ok=True)
+        populate(tmp)
+        os.chmod(tmp, 0o755)
+        if target.exists():
+            old = parent / f".{target.name}.old-{uuid.uuid4().hex[:12]}"
+            os.rename(target, old)
+            try:
+                os.rename(tmp, target)
+            except BaseException:
+                os.rename(old, target)
+                raise
+            try:
+                shutil.rmtree(old)
+            except OSError as exc:
+                warnings.warn(f"new results are in {target}, but the previous ones could not be "
+                              f"deleted from {old}: {exc}", stacklevel=3)
+        else:
+            os.rename(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
