@@ -9,7 +9,6 @@ The DP, greedy, grid and PSO methods all work on these nodes.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,16 +44,6 @@ class Ladder:
         return [k for k, layer in enumerate(self.layers) if layer.size == 0]
 
 
-def _twin_offsets(limits: np.ndarray) -> np.ndarray:
-    """(K, 6) multiples of 2π that may map wrapped angles (−π, π] to in-range twins."""
-    per_joint = []
-    for lo, hi in limits:
-        kmin = int(np.ceil((lo - np.pi) / TWO_PI))
-        kmax = int(np.floor((hi + np.pi) / TWO_PI))
-        per_joint.append([TWO_PI * k for k in range(kmin, kmax + 1)])
-    return np.array(list(itertools.product(*per_joint)))
-
-
 def ik_nodes(robot, T_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All in-limit IK configurations for many targets ``T_tcp`` (N, 4, 4).
 
@@ -74,26 +63,30 @@ def ik_nodes(robot, T_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     branches, ok = closed_form_branches(robot, flange_targets(robot, T_tcp))
     n = T_tcp.shape[0]
     reach = ok.sum(axis=1)
-    offsets = _twin_offsets(robot.joint_limits)  # (K, 6)
     lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     eps = 1e-12
-    q_list, t_list = [], []
-    for k in range(branches.shape[1]):
-        base = branches[:, k]  # (n, 6)
-        valid_branch = ok[:, k]
-        # Per joint: which offsets are in range; then the product over joints.
-        cand = base[:, None, :] + offsets[None, :, :]  # (n, K, 6)
-        inside = np.all((cand >= lo - eps) & (cand <= hi + eps), axis=-1) & valid_branch[:, None]
-        idx_t, idx_o = np.nonzero(inside)
-        if idx_t.size:
-            q_list.append(np.clip(cand[idx_t, idx_o], lo, hi))
-            t_list.append(idx_t)
-    if not q_list:
-        return np.zeros((0, 6)), np.zeros(0, dtype=int), reach
-    q = np.concatenate(q_list)
-    target = np.concatenate(t_list)
-    order = np.argsort(target, kind="stable")
-    return q[order], target[order], reach
+    rows = branches[ok]  # (r, 6) existing branches, wrapped to (-pi, pi]
+    owner = np.nonzero(ok)[0]  # target of each row (row-major order: target, then branch)
+    # Expand joint by joint, keeping only in-range twins: never materialise all offset products.
+    for j in range(6):
+        lo_j, hi_j = lo[j], hi[j]
+        kmin = int(np.ceil((lo_j - np.pi) / TWO_PI))
+        kmax = int(np.floor((hi_j + np.pi) / TWO_PI))
+        parts_q, parts_o = [], []
+        for k in range(kmin, kmax + 1):
+            value = rows[:, j] + TWO_PI * k
+            inside = (value >= lo_j - eps) & (value <= hi_j + eps)
+            if inside.any():
+                block = rows[inside].copy()
+                block[:, j] = np.clip(value[inside], lo_j, hi_j)
+                parts_q.append(block)
+                parts_o.append(owner[inside])
+        if not parts_q:
+            return np.zeros((0, 6)), np.zeros(0, dtype=int), reach
+        rows = np.concatenate(parts_q)
+        owner = np.concatenate(parts_o)
+    order = np.argsort(owner, kind="stable")
+    return rows[order], owner[order], reach
 
 
 def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,

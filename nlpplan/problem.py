@@ -26,6 +26,7 @@ from .kinematics import JOINT_COUNT, symbolic_pose
 from .tasks import TaskPoints
 
 OBJECTIVES = ("csf", "normal_compliance", "deflection")
+_UNSET = object()
 
 
 @dataclass(frozen=True)
@@ -252,12 +253,21 @@ class CompiledProblem:
         self._maps: dict = {}
 
     # -- batched numeric evaluation ---------------------------------------------------------------
+    def _fast(self, name: str) -> ca.Function:
+        """The compiled (generated C) twin of a per-point function, or the function itself."""
+        key = ("fast", name)
+        if key not in self._maps:
+            from .codegen import compiled
+
+            self._maps[key] = compiled(getattr(self, name))
+        return self._maps[key]
+
     def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192) -> list[np.ndarray]:
         """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
 
         Returns one (N, n_i) array per output. Chunks of fixed size keep the mapped functions few.
         """
-        fn = getattr(self, name)
+        fn = self._fast(name)
         Q = np.ascontiguousarray(Q, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
         n = Q.shape[0]
@@ -329,6 +339,7 @@ class Problem:
         object.__setattr__(self, "custom_objectives", tuple(self.custom_objectives))
         object.__setattr__(self, "_compiled", None)
         object.__setattr__(self, "_warned_redundancy", False)
+        object.__setattr__(self, "_redundancy_message", _UNSET)
 
     # -- the public view the team's checks read ------------------------------------------------
     @property
@@ -408,8 +419,11 @@ class Problem:
             if self.task.kind == "milling":
                 out[k] = math.atan2(ref @ self.task.sides[k], ref @ self.task.refs[k])
             else:
+                # α of the bonnet axis' tangent part, measured from the zero reference about n
+                # (no check of the precession here: the re-check reports that constraint).
                 dwell = self.task.dwell_points[k]
-                out[k] = float(dwell.azimuth_of(axis, tol=1e-3))
+                zero = dwell.alpha_zero
+                out[k] = math.atan2(axis @ np.cross(dwell.normal, zero), axis @ zero)
         return out
 
     def redundancy_warning(self) -> str | None:
@@ -427,7 +441,10 @@ class Problem:
         return None
 
     def warn_if_degenerate(self) -> str | None:
-        message = self.redundancy_warning()
+        """Warn (once per problem) when the redundancy cannot change the objective; the message."""
+        if self._redundancy_message is _UNSET:
+            object.__setattr__(self, "_redundancy_message", self.redundancy_warning())
+        message = self._redundancy_message
         if message and not self._warned_redundancy:
             warnings.warn(message, RedundancyWarning, stacklevel=3)
             object.__setattr__(self, "_warned_redundancy", True)
