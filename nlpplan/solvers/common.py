@@ -24,6 +24,10 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
         return Solution(method, Qa, np.full(M, np.nan), float("nan"), False, status, message, nit,
                         nfev, timings, None, {}, dict(options or {}), tuple(warnings), dict(extra or {}))
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
+    warnings = tuple(warnings)
+    degenerate = problem.warn_if_degenerate()
+    if degenerate and degenerate not in warnings:
+        warnings = warnings + (degenerate,)
     violations, feasible, fun, table = check(problem, Q)
     angles = problem.angle_of(Q)
     table.insert(0, "angle", angles)

@@ -180,9 +180,6 @@ def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -18
     if advice:
         warnings.warn(advice, stacklevel=2)
         notes.append(advice)
-    degenerate = problem.warn_if_degenerate()
-    if degenerate:
-        notes.append(degenerate)
     timings = {"build": t1 - t0, "solve": t2 - t1}
     nodes = sum(layer.size for layer in ladder.layers)
     message = f"DP optimum on a {gamma_step_deg:g}° grid ({nodes} feasible nodes)"
@@ -191,7 +188,7 @@ def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -18
         extra["knots"] = knot_indices(problem.n_points, knot_every)
         extra["knot_q"] = Q
         extra["knot_angles"] = angles
-        return finish(target, "dp", Q, status="optimal", message=message + f", on every {knot_every}th point",
+        return finish(target, "dp", Q, status="optimal", message=message + f", on every {_ordinal(knot_every)} point",
                       nfev=ladder.n_evaluations, timings=timings, options=options, warnings=notes,
                       extra=extra)
     return finish(problem, "dp", Q, status="optimal", message=message, nfev=ladder.n_evaluations,
@@ -220,3 +217,8 @@ def decimated(problem, every: int):
                      {k: v[idx] for k, v in task.data.items()},
                      tuple(task.dwell_points[i] for i in idx) if task.dwell_points else ())
     return replace(problem, task=sub, name=f"{problem.name}[every {every}]")
+
+
+def _ordinal(n: int) -> str:
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"

@@ -137,24 +137,29 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
 
 
 def interpolate_knots(problem, knot_solution) -> np.ndarray:
-    """Joint angles on every point from a DP on knots: interpolate the angle, IK near the knot."""
+    """Joint angles on every point from a DP on knots.
+
+    The redundant angle is interpolated between the knots; at each point the IK solution nearest
+    the previous point's posture is taken (branch tracking), starting from the first knot's
+    posture. Every knot posture is itself a candidate where the tracked branch reaches it.
+    """
     knots = knot_solution.extra["knots"]
     angles = np.unwrap(knot_solution.extra["knot_angles"])
     Qk = knot_solution.extra["knot_q"]
     M = problem.n_points
     all_angles = np.interp(np.arange(M), knots, angles)
-    Q = np.zeros((M, 6))
     T = np.stack([problem.target_frames([k], [all_angles[k]])[0, 0] for k in range(M)])
     q_all, target, _ = ik_nodes(problem.robot, T)
-    seg = np.searchsorted(knots, np.arange(M), side="right") - 1
-    seg = np.clip(seg, 0, len(knots) - 1)
-    for k in range(M):
-        cand = q_all[target == k]
-        ref = Qk[seg[k]]
+    starts = np.searchsorted(target, np.arange(M), side="left")
+    ends = np.searchsorted(target, np.arange(M), side="right")
+    Q = np.zeros((M, 6))
+    Q[0] = Qk[0]
+    for k in range(1, M):
+        cand = q_all[starts[k]:ends[k]]
         if cand.size == 0:
-            Q[k] = ref
+            Q[k] = Q[k - 1]
             continue
-        Q[k] = cand[np.argmin(np.max(np.abs(cand - ref), axis=1))]
+        Q[k] = cand[np.argmin(np.max(np.abs(cand - Q[k - 1]), axis=1))]
     return Q
 
 
