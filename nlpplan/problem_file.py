@@ -18,7 +18,7 @@ from .errors import ConfigError, NlpplanError
 from .problem import Constraints, CustomConstraint, Objective, Problem
 from .robot import BUILTIN_ROBOTS, load_robot, robot_from_section, tool_from_section
 
-KINDS = ("milling_path", "dwell_point", "polishing_raster")
+KINDS = ("milling_path", "milling_positions", "dwell_point", "polishing_raster")
 METHOD_NAMES = ("ipopt", "dp", "greedy", "pso", "grid")
 CUSTOM_QUANTITIES = {
     # name: (builder(ctx, joint) -> expr, scale from file unit to SI, unit text)
@@ -79,6 +79,8 @@ def _build(root: Section, path: Path, source: str):
     task, spin = None, "fixed"
     if kind == "milling_path":
         task = _milling_task(root, path, workpiece)
+    elif kind == "milling_positions":
+        task = _positions_task(root, workpiece)
     elif kind == "dwell_point":
         task, spin = _dwell_task(root, workpiece)
     elif kind == "polishing_raster":
@@ -251,10 +253,10 @@ def _settings(root: Section) -> dict:
     return settings
 
 
-def _force_components(root: Section):
+def _force_components(root: Section, sec: Section | None = None):
     from .process.milling import MillingCoefficients, average_forces
 
-    sec = root.section("milling")
+    sec = root.section("milling") if sec is None else sec
     if sec is None:
         return None, None
     teeth = sec.integer("teeth", minimum=1)
@@ -406,3 +408,45 @@ def _raster_task(root: Section, workpiece):
     except NlpplanError as exc:
         sec.error(None, str(exc))
         return None
+
+
+def _positions_task(root: Section, workpiece):
+    """Independent CL points × milling parameter sets (seed 001 §4.1, Tables 6–8)."""
+    from .tasks import TaskPoints, milling_task
+
+    sec = root.section("positions")
+    sets = root.sections("milling_sets")
+    if sec is None:
+        return None
+    points = sec.matrix("points_mm", 3, unit="mm")
+    axis = sec.numbers("cutter_axis", 3)
+    feed = sec.numbers("feed_direction", 3)
+    sec.finish()
+    forces = []
+    for item in sets:
+        F, vf = _force_components(root, item)
+        forces.append((F, vf))
+    if not sets:
+        root.error("milling_sets", "give at least one [[milling_sets]] table")
+    if points is None or axis is None or feed is None or any(F is None for F, _ in forces) or not sets:
+        return None
+    pts = points * 1e-3
+    if workpiece is not None:
+        pts, axis, feed = workpiece.to_base_points(pts), workpiece.to_base_vectors(axis), \
+            workpiece.to_base_vectors(feed)
+    tasks = []
+    try:
+        for F, vf in forces:
+            for p in pts:
+                tasks.append(milling_task(p[None, :], np.asarray(axis, float) / np.linalg.norm(axis),
+                                          feed_speed=vf, feed_dirs=np.asarray(feed, float)[None, :],
+                                          force_components=F))
+    except NlpplanError as exc:
+        sec.error(None, str(exc))
+        return None
+    cat = lambda name: np.concatenate([getattr(t, name) for t in tasks])  # noqa: E731
+    data = {key: np.concatenate([t.data[key] for t in tasks]) for key in tasks[0].data}
+    data["case_set"] = np.repeat(np.arange(1, len(forces) + 1, dtype=float), len(pts))
+    data["case_position"] = np.tile(np.arange(len(pts), dtype=float), len(forces))
+    return TaskPoints(cat("positions"), cat("axes"), cat("refs"), cat("forces"), cat("normals"),
+                      np.full(len(tasks) - 1, np.inf), "milling", data)

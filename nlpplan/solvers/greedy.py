@@ -19,7 +19,7 @@ from .common import describe_point, finish, raise_if_unreachable
 from .dp import feasible_pairs
 
 
-def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int) -> int:
+def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int, wraps: bool) -> int:
     """Index (into the layer) of the local minimum reached from the nearest candidate."""
     q = layer.q[candidates]
     start = int(np.argmin(np.max(np.abs(q - q_prev), axis=1)))
@@ -32,7 +32,8 @@ def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int) -> int:
     while True:
         a = int(layer.angle_index[current])
         best = current
-        for nb in ((a - 1) % G, (a + 1) % G):
+        neighbours = ((a - 1) % G, (a + 1) % G) if wraps else (a - 1, a + 1)
+        for nb in neighbours:
             node = by_angle.get(nb)
             if node is not None and layer.cost[node] < layer.cost[best]:
                 best = node
@@ -53,6 +54,8 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
     raise_if_unreachable(problem, ladder)
     layers = ladder.layers
     G = len(ladder.angles)
+    span = (ladder.angles[-1] - ladder.angles[0]) + (ladder.angles[1] - ladder.angles[0] if G > 1 else 0.0)
+    wraps = abs(span - 2 * math.pi) < 1e-9  # the grid closes the circle: first and last are neighbours
     steps = problem.max_joint_step
     node = int(np.argmin(layers[0].cost))
     path = [node]
@@ -62,7 +65,7 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
         if j.size == 0:
             raise InfeasibleError(f"greedy is trapped: from its posture at {describe_point(problem, k)} "
                                   f"no feasible posture of point {k + 1} is within the smoothness bound")
-        node = _descend(layers[k + 1], np.unique(j), q_prev, G)
+        node = _descend(layers[k + 1], np.unique(j), q_prev, G, wraps)
         path.append(node)
     t2 = time.perf_counter()
     Q = np.array([layers[k].q[i] for k, i in enumerate(path)])
