@@ -128,8 +128,17 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
             except NlpplanError as exc:
                 runs[name] = {"status": "solver_failed", "message": str(exc)}
                 say(f"    failed: {exc}")
+        solved = [r for r in runs.values() if not isinstance(r, dict)]
+        if not solved:
+            first = next(iter(runs.values()))
+            click.echo(f"error: {first['message']}", err=True)
+            click.echo("no method produced a solution; nothing was written", err=True)
+            sys.exit(EXIT_FAILED)
         text = Path(problem_file).read_text(encoding="utf-8")
-        write_results(out, problem, runs, command=f"nlpplan solve {problem_file}", problem_text=text)
+        try:
+            write_results(out, problem, runs, command=f"nlpplan solve {problem_file}", problem_text=text)
+        except ConfigError as exc:
+            _fail_input(exc)
     except KeyboardInterrupt:
         click.echo("interrupted: no results were written (the previous results folder, if any, is "
                    "untouched)", err=True)
