@@ -110,14 +110,19 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
     say(f"{problem.name}: {problem.kind}, {problem.n_points} points, robot {problem.robot.name}, "
         f"methods {', '.join(methods)}")
     runs = {}
+    order = _run_order(problem, methods)
     try:
-        for i, name in enumerate(methods, 1):
-            say(f"[{i}/{len(methods)}] {name} ...")
+        for i, name in enumerate(order, 1):
+            say(f"[{i}/{len(order)}] {name} ...")
             t0 = time.perf_counter()
+            extra = {}
+            if name == "ipopt" and _reuse_dp(problem, runs):
+                extra["warm_solution"] = runs["dp"]
+                say("    warm start: the dp solution above")
             try:
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
-                    sol = run_method(problem, name)
+                    sol = run_method(problem, name, **extra)
                 for w in caught:
                     say(f"    warning: {w.message}")
                 runs[name] = sol
@@ -128,6 +133,7 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
             except NlpplanError as exc:
                 runs[name] = {"status": "solver_failed", "message": str(exc)}
                 say(f"    failed: {exc}")
+        runs = {name: runs[name] for name in methods if name in runs}
         solved = [r for r in runs.values() if not isinstance(r, dict)]
         if not solved:
             first = next(iter(runs.values()))
@@ -156,6 +162,34 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         click.echo(f"{name:8s}  {run.fun * scale:18.6f}  {total:9.3f}  {run.status}")
     click.echo(f"results: {out}/")
     sys.exit(EXIT_FAILED if any_failed else EXIT_OK)
+
+
+def _ipopt_warm_step(problem) -> tuple:
+    opts = problem.settings.get("ipopt", {})
+    return (opts.get("warm_start", "dp"), float(opts.get("gamma_step_deg", 1.0)), int(opts.get("knot_every", 1)))
+
+
+def _reuse_dp(problem, runs) -> bool:
+    """IPOPT can start from the DP run of this same command (same grid, every point)."""
+    dp = runs.get("dp")
+    if dp is None or isinstance(dp, dict) or problem.n_points == 1:
+        return False
+    warm, step, knots = _ipopt_warm_step(problem)
+    dp_opts = dp.options
+    return (warm == "dp" and knots == 1 and dp_opts.get("knot_every", 1) == 1
+            and float(dp_opts.get("gamma_step_deg", 1.0)) == step)
+
+
+def _run_order(problem, methods: list) -> list:
+    """Run the DP before IPOPT when IPOPT would otherwise repeat the same DP as its warm start."""
+    if "ipopt" in methods and "dp" in methods and problem.n_points > 1:
+        warm, step, knots = _ipopt_warm_step(problem)
+        dp_step = float(problem.settings.get("dp", {}).get("gamma_step_deg", 1.0))
+        if warm == "dp" and knots == 1 and dp_step == step and problem.settings.get("dp", {}).get("knot_every", 1) == 1:
+            rest = [m for m in methods if m not in ("dp", "ipopt")]
+            before = [m for m in methods[:methods.index("ipopt")] if m != "dp"]
+            return before + ["dp", "ipopt"] + [m for m in rest if m not in before]
+    return list(methods)
 
 
 @main.command()

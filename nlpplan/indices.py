@@ -82,13 +82,23 @@ def deflection_expr(c_fd, force):
     return ca.mtimes(c_fd, force)
 
 
+#: Distance to a joint limit (rad) below which L_a stops growing: keeps it finite *at* a limit.
+LA_DISTANCE_FLOOR = 1e-9
+
+
 def joint_limit_index_expr(q, limits: np.ndarray):
-    """Seed 001's ``L_a = (1/6) Σ (qmax−qmin)^2/8 (1/(q−qmin)^2 + 1/(qmax−q)^2)``; 1 at mid-range."""
+    """Seed 001's ``L_a = (1/6) Σ (qmax−qmin)^2/8 (1/(q−qmin)^2 + 1/(qmax−q)^2)``; 1 at mid-range.
+
+    Finite everywhere: within :data:`LA_DISTANCE_FLOOR` of a limit the distance is floored
+    (L_a ≈ 1e18 there), so a posture exactly at a limit reports a huge value, never inf/NaN.
+    """
     total = 0
+    floor = LA_DISTANCE_FLOOR ** 2
     for i in range(JOINT_COUNT):
         lo, hi = float(limits[i, 0]), float(limits[i, 1])
         span2 = (hi - lo) ** 2
-        total = total + span2 / 8.0 * (1.0 / (q[i] - lo) ** 2 + 1.0 / (hi - q[i]) ** 2)
+        total = total + span2 / 8.0 * (1.0 / ca.fmax((q[i] - lo) ** 2, floor)
+                                       + 1.0 / ca.fmax((hi - q[i]) ** 2, floor))
     return total / JOINT_COUNT
 
 

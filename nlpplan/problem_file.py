@@ -238,7 +238,7 @@ def _settings(root: Section) -> dict:
         sub = sec.section(method, required=False)
         if sub is None:
             continue
-        allowed = [o for o in method_options(method) if o not in ("log_file", "initial_q")]
+        allowed = [o for o in method_options(method) if o not in ("log_file", "initial_q", "warm_solution")]
         opts = {}
         for key, value in sub.data.items():
             if key in allowed:

@@ -138,3 +138,15 @@ def test_help_everywhere():
     for args in ([], ["solve"], ["check"], ["robots"], ["report"]):
         result = CliRunner().invoke(main, [*args, "--help"])
         assert result.exit_code == 0 and "Usage" in result.output
+
+
+def test_same_inputs_give_byte_identical_csvs(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        assert _solve([PROBLEMS / "milling_path.toml", "--out", out, "--quiet"]).exit_code == 0
+    for method in ("ipopt", "dp", "greedy"):
+        assert (a / f"{method}.csv").read_bytes() == (b / f"{method}.csv").read_bytes()
+    for out in (tmp_path / "c", tmp_path / "d"):
+        assert _solve([PROBLEMS / "bonnet_point.toml", "--out", out, "--quiet"]).exit_code == 0
+    for method in ("ipopt", "pso", "grid"):
+        assert (tmp_path / "c" / f"{method}.csv").read_bytes() == (tmp_path / "d" / f"{method}.csv").read_bytes()

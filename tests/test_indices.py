@@ -139,3 +139,30 @@ def test_redundancy_check_separates_coaxial_from_cross_mounted(kuka):
     assert not indices.redundancy_is_effective(coaxial)
     assert indices.redundancy_effect(cross) > 1e-3
     assert indices.redundancy_is_effective(cross)
+
+
+def test_indices_stay_finite_at_singularities_limits_and_extreme_stiffness(kuka):
+    from nlpplan import Tool as _Tool
+    from nlpplan.problem import Constraints, Objective, Problem
+    from nlpplan.tasks import linear_path, milling_task
+
+    robot = kuka.with_tool(_Tool.from_matrix(CROSS_MOUNTED, axis="x"))
+    pos = linear_path(np.array([0.2, 2.0, 1.1]), np.array([0.2, 2.1, 1.1]), n_points=2)
+    task = milling_task(pos, np.array([0, 0, 1.0]), feed_speed=0.01, force_components=[69.1, 35.4, 18.4])
+    comp = Problem(robot, task, Objective("csf"), Constraints()).compiled()
+    lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
+    mid = robot.joint_limits.mean(axis=1)
+    cases = [mid.copy() for _ in range(4)]
+    cases[0][4] = 0.0          # wrist singularity
+    cases[1][:] = lo           # every joint at its lower limit
+    cases[2][:] = hi           # ... and upper limit
+    cases[3][[2, 4]] = [0.0, 0.0]
+    Q = np.array(cases)
+    (report,) = comp.evaluate("point_report", Q, np.repeat(comp.parameters[:1], len(Q), axis=0))
+    assert np.all(np.isfinite(report)), report
+    assert indices.singularity_index(robot, Q[0]) == pytest.approx(0.0, abs=1e-6)
+    assert indices.joint_limit_index(robot, Q[1]) > 1e15
+    stiff = robot.with_joint_stiffness([1e12, 1e3, 1e12, 1e3, 1e12, 1e3])
+    q = robot.random_configurations(5, seed=3, margin=0.2)
+    assert np.all(np.isfinite(indices.normal_stiffness(stiff, q, [0, 0, 1])))
+    assert np.all(np.isfinite(indices.directional_compliance(stiff, q, [0, 1, 0])))

@@ -28,7 +28,7 @@ def applicable_methods(problem) -> list[str]:
 
 def method_options(method: str) -> list[str]:
     fn = METHODS[method]
-    return [p for p in inspect.signature(fn).parameters if p != "problem" and p != "ladder"]
+    return [p for p in inspect.signature(fn).parameters if p not in ("problem", "ladder")]
 
 
 def solve(problem, method: str = "ipopt", **options):

@@ -84,8 +84,12 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
                 max_iter: int = 300, tol: float = 1e-9, objective_scale: float = 1e6,
                 mu_init: float | None = 1e-6, hessian: str = "exact", linear_solver: str = "mumps",
                 starts: int = 3, coarse_step_deg: float = 10.0, log_file: str | None = None,
-                initial_q=None):
-    """Solve the posture NLP with IPOPT (path: DP warm start; dwell point: multi-start)."""
+                initial_q=None, warm_solution=None):
+    """Solve the posture NLP with IPOPT (path: DP warm start; dwell point: multi-start).
+
+    ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
+    to start from; its time is then reported as this run's ``warm_start`` time.
+    """
     if warm_start not in ("dp", "greedy", "given"):
         raise ModelError(f"ipopt warm_start: expected 'dp', 'greedy' or 'given', got {warm_start!r}")
     if hessian not in ("exact", "limited-memory"):
@@ -103,8 +107,17 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     t0 = time.perf_counter()
     notes = []
     warm_fun = None
-    if initial_q is not None:
-        Q0 = np.asarray(initial_q, dtype=float).reshape(M, 6)
+    if warm_solution is not None:
+        if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
+            raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
+        Q0, warm_fun = warm_solution.q, warm_solution.fun
+        warm_time = warm_solution.timings.get("total", 0.0)
+        options["warm_start"] = f"{warm_solution.method} solution given"
+    elif initial_q is not None:
+        Q0 = np.asarray(initial_q, dtype=float)
+        if Q0.shape != (M, 6) or not np.all(np.isfinite(Q0)):
+            raise ModelError(f"ipopt initial_q must be a finite ({M}, 6) array of joint angles (rad), "
+                             f"got shape {Q0.shape}")
         warm_time = 0.0
     elif warm_start in ("dp", "given"):
         from .dp import solve_dp
