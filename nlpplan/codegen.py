@@ -83,3 +83,45 @@ def compiled(fn: ca.Function) -> ca.Function:
     ext = ca.external(name, str(lib))
     _loaded[digest] = ext
     return ext
+
+
+def compiled_nlp_library(solver: ca.Function) -> str | None:
+    """Generate the C code of an ``nlpsol``'s functions, compile it once (cached), return the path.
+
+    Returns None (and says so once) when no compiler is available or compiling fails: the
+    caller then keeps the solver as built.
+    """
+    cc = compiler()
+    if cc is None:
+        _say_once("no C compiler found: IPOPT's functions run in CasADi's virtual machine "
+                  "(correct, but several times slower); install gcc or set CC")
+        return None
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            src = Path(tmp) / "nlp.c"
+            cwd = os.getcwd()
+            os.chdir(tmp)
+            try:
+                solver.generate_dependencies("nlp.c")
+            finally:
+                os.chdir(cwd)
+            source = src.read_text()
+            digest = hashlib.sha256((source + ca.__version__ + " ".join(_NLP_FLAGS) + sys.platform)
+                                    .encode()).hexdigest()[:24]
+            lib = folder / f"nlp_{digest}.so"
+            if not lib.exists():
+                out = Path(tmp) / lib.name
+                subprocess.run([cc, *_NLP_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
+                               capture_output=True, timeout=1800)
+                os.replace(out, lib)
+        return str(lib)
+    except (OSError, subprocess.SubprocessError) as exc:
+        _say_once(f"compiling the NLP's generated C code failed ({exc.__class__.__name__}): IPOPT "
+                  "runs on CasADi's virtual machine (correct, but slower)")
+        return None
+
+
+#: The NLP's code is large (exact Hessians); -O1 compiles several times faster than -O2.
+_NLP_FLAGS = ["-O1", "-shared", "-fPIC"]

@@ -243,8 +243,8 @@ def _settings(root: Section) -> dict:
         for key, value in sub.data.items():
             if key in allowed:
                 sub.raw(key)
-                if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-                    sub.error(key, f"expected a number or a string, got {value!r}")
+                if not isinstance(value, (bool, int, float, str)):
+                    sub.error(key, f"expected a number, a string or true/false, got {value!r}")
                     continue
                 opts[key] = value
         sub.finish(extra_known=allowed)

@@ -30,12 +30,19 @@ _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal"
 
 
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
-              log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str):
+              log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
+              codegen: bool = False):
+    """The IPOPT solver of the whole-path NLP, its bounds, and the parameter vector.
+
+    With ``codegen`` the NLP's functions (objective, constraints and their derivatives) are
+    generated as C, compiled once and cached on disk (see :mod:`nlpplan.codegen`); a repeated
+    solve of a problem of the same structure and size then loads the library directly.
+    """
     comp = problem.compiled()
     X = ca.MX.sym("Q", 6, M)
-    P = ca.DM(comp.parameters.T)
+    Pm = ca.MX.sym("P", comp.parameters.shape[1], M)
     mapped = comp.point_nlp.map(M, "serial") if M > 1 else comp.point_nlp
-    f_row, G = mapped(X, P)
+    f_row, G = mapped(X, Pm)
     objective = objective_scale * ca.sum2(f_row)
     g_parts = [ca.vec(G)]
     lbg = [np.tile(comp.g_lower, M)]
@@ -53,7 +60,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
             g_parts.append(ca.vertcat(*rows))
             lbg.append(np.array([-step[k, j] for k in range(M - 1) for j in range(6) if finite[k, j]]))
             ubg.append(np.array([step[k, j] for k in range(M - 1) for j in range(6) if finite[k, j]]))
-    nlp = {"x": ca.vec(X), "f": objective, "g": ca.vertcat(*g_parts)}
+    nlp = {"x": ca.vec(X), "p": ca.vec(Pm), "f": objective, "g": ca.vertcat(*g_parts)}
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
@@ -64,14 +71,21 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
         opts["ipopt.output_file"] = log_file
         opts["ipopt.file_print_level"] = 5
     solver = ca.nlpsol("posture_nlp", "ipopt", nlp, opts)
+    if codegen:
+        from ..codegen import compiled_nlp_library
+
+        library = compiled_nlp_library(solver)
+        if library is not None:
+            solver = ca.nlpsol("posture_nlp", "ipopt", library, opts)
     limits = problem.robot.joint_limits
     lbx = np.tile(limits[:, 0], M)
     ubx = np.tile(limits[:, 1], M)
-    return solver, lbx, ubx, np.concatenate(lbg), np.concatenate(ubg)
+    p = comp.parameters.ravel()  # column-major vec of the (P, M) matrix = rows of (M, P)
+    return solver, lbx, ubx, np.concatenate(lbg), np.concatenate(ubg), p
 
 
-def _run(solver, x0, lbx, ubx, lbg, ubg):
-    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+def _run(solver, x0, lbx, ubx, lbg, ubg, p):
+    res = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     return np.array(res["x"]).ravel(), stats
 
@@ -84,7 +98,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
                 max_iter: int = 300, tol: float = 1e-9, objective_scale: float = 1e6,
                 mu_init: float | None = 1e-6, hessian: str = "exact", linear_solver: str = "mumps",
                 starts: int = 3, coarse_step_deg: float = 10.0, log_file: str | None = None,
-                initial_q=None, warm_solution=None):
+                initial_q=None, warm_solution=None, codegen: bool = False):
     """Solve the posture NLP with IPOPT (path: DP warm start; dwell point: multi-start).
 
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
@@ -96,7 +110,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         raise ModelError(f"ipopt hessian: expected 'exact' or 'limited-memory', got {hessian!r}")
     options = {"warm_start": warm_start, "gamma_step_deg": gamma_step_deg, "knot_every": knot_every,
                "max_iter": max_iter, "tol": tol, "objective_scale": objective_scale, "mu_init": mu_init,
-               "hessian": hessian, "linear_solver": linear_solver}
+               "hessian": hessian, "linear_solver": linear_solver, "codegen": codegen}
     if log_file is None:
         log_file = os.path.join(tempfile.gettempdir(), f"nlpplan_ipopt_{os.getpid()}.log")
     options["log_file"] = log_file
@@ -133,11 +147,12 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
         Q0, warm_fun, warm_time = warm.q, warm.fun, warm.timings.get("total", 0.0)
     t1 = time.perf_counter()
-    solver, lbx, ubx, lbg, ubg = build_nlp(problem, M, max_iter=max_iter, tol=tol,
-                                           objective_scale=objective_scale, log_file=log_file,
-                                           mu_init=mu_init, hessian=hessian, linear_solver=linear_solver)
+    solver, lbx, ubx, lbg, ubg, p = build_nlp(problem, M, max_iter=max_iter, tol=tol,
+                                              objective_scale=objective_scale, log_file=log_file,
+                                              mu_init=mu_init, hessian=hessian,
+                                              linear_solver=linear_solver, codegen=codegen)
     t2 = time.perf_counter()
-    x, stats = _run(solver, Q0.ravel(), lbx, ubx, lbg, ubg)
+    x, stats = _run(solver, Q0.ravel(), lbx, ubx, lbg, ubg, p)
     t3 = time.perf_counter()
     Q = np.clip(x.reshape(M, 6), problem.robot.joint_limits[:, 0], problem.robot.joint_limits[:, 1])
     status = _status(stats)
@@ -199,16 +214,18 @@ def _solve_dwell(problem, options):
         if len(picked) >= options["starts"]:
             break
     t1 = time.perf_counter()
-    solver, lbx, ubx, lbg, ubg = build_nlp(problem, 1, max_iter=options["max_iter"], tol=options["tol"],
-                                           objective_scale=options["objective_scale"],
-                                           log_file=options["log_file"], mu_init=options["mu_init"],
-                                           hessian=options["hessian"], linear_solver=options["linear_solver"])
+    solver, lbx, ubx, lbg, ubg, p = build_nlp(problem, 1, max_iter=options["max_iter"], tol=options["tol"],
+                                              objective_scale=options["objective_scale"],
+                                              log_file=options["log_file"], mu_init=options["mu_init"],
+                                              hessian=options["hessian"],
+                                              linear_solver=options["linear_solver"],
+                                              codegen=options["codegen"])
     t2 = time.perf_counter()
     best = None
     nit = nfev = 0
     comp = problem.compiled()
     for _, q0 in picked:
-        x, stats = _run(solver, q0, lbx, ubx, lbg, ubg)
+        x, stats = _run(solver, q0, lbx, ubx, lbg, ubg, p)
         nit += int(stats.get("iter_count", 0))
         nfev += int(stats.get("n_call_nlp_f", 0))
         q = np.clip(x, problem.robot.joint_limits[:, 0], problem.robot.joint_limits[:, 1])
