@@ -7,6 +7,7 @@ import sys
 import click
 import numpy as np
 
+from . import progress
 from .errors import ConfigError, NlpplanError
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
@@ -111,6 +112,7 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         f"methods {', '.join(methods)}")
     runs = {}
     order = _run_order(problem, methods)
+    bar = _ProgressLine(enabled=not quiet)
     try:
         for i, name in enumerate(order, 1):
             say(f"[{i}/{len(order)}] {name} ...")
@@ -120,17 +122,20 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
                 extra["warm_solution"] = runs["dp"]
                 say("    warm start: the dp solution above")
             try:
-                with warnings.catch_warnings(record=True) as caught:
+                with warnings.catch_warnings(record=True) as caught, progress.reporting(bar):
                     warnings.simplefilter("always")
                     sol = run_method(problem, name, **extra)
+                bar.clear()
                 for w in caught:
                     say(f"    warning: {w.message}")
                 runs[name] = sol
                 say(f"    {sol.status} in {time.perf_counter() - t0:.2f} s")
             except InfeasibleError as exc:
+                bar.clear()
                 runs[name] = {"status": "infeasible", "message": str(exc)}
                 say(f"    infeasible: {exc}")
             except NlpplanError as exc:
+                bar.clear()
                 runs[name] = {"status": "solver_failed", "message": str(exc)}
                 say(f"    failed: {exc}")
         runs = {name: runs[name] for name in methods if name in runs}
@@ -162,6 +167,29 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         click.echo(f"{name:8s}  {run.fun * scale:18.6f}  {total:9.3f}  {run.status}")
     click.echo(f"results: {out}/")
     sys.exit(EXIT_FAILED if any_failed else EXIT_OK)
+
+
+class _ProgressLine:
+    """A one-line progress indicator on stderr (only on a terminal)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        width = 30
+        filled = int(width * done / total)
+        sys.stderr.write(f"\r    {stage}: [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}%")
+        sys.stderr.flush()
+        self.shown = True
+
+    def clear(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r" + " " * 79 + "\r")
+            sys.stderr.flush()
+            self.shown = False
 
 
 def _ipopt_warm_step(problem) -> tuple:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import progress
 from .ik import closed_form_branches, flange_targets, has_closed_form
 
 TWO_PI = 2.0 * np.pi
@@ -101,6 +102,7 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     layers, rejected = [None] * len(points), [None] * len(points)
     n_eval = 0
     for start in range(0, len(points), per_chunk):
+        progress.update("IK and indices of the ladder nodes", start, len(points))
         block = points[start:start + per_chunk]
         T = problem.target_frames(block, angles, spin=spin).reshape(-1, 4, 4)
         q, target, reach = ik_nodes(robot, T)
@@ -131,6 +133,7 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
                 bad = (hs[:, j] < comp.h_lower[j] - 1e-12) | (hs[:, j] > comp.h_upper[j] + 1e-12)
                 reasons[name] = int(bad.sum())
             rejected[start + local] = reasons
+    progress.update("IK and indices of the ladder nodes", len(points), len(points))
     return Ladder(angles, layers, rejected, n_eval)
 
 

@@ -16,6 +16,7 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import progress
 from ..errors import InfeasibleError
 from ..ladder import angle_grid, build_ladder
 from .common import describe_point, finish, raise_if_unreachable
@@ -84,6 +85,8 @@ def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
     successor = [None] * M
     V[M - 1] = layers[M - 1].cost.copy()
     for k in range(M - 2, -1, -1):
+        if k % 64 == 0:
+            progress.update("DP backward recursion", M - 2 - k, M - 1)
         best, arg = best_successor(layers[k].q, layers[k + 1].q, V[k + 1], steps[k])
         V[k] = layers[k].cost + best
         successor[k] = arg
