@@ -121,6 +121,8 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
             if name == "ipopt" and _reuse_dp(problem, runs):
                 extra["warm_solution"] = runs["dp"]
                 say("    warm start: the dp solution above")
+            if name == "greedy" and _same_grid(problem, runs):
+                extra["ladder"] = runs["dp"].extra["ladder"]
             try:
                 with warnings.catch_warnings(record=True) as caught, progress.reporting(bar):
                     warnings.simplefilter("always")
@@ -206,6 +208,18 @@ def _reuse_dp(problem, runs) -> bool:
     dp_opts = dp.options
     return (warm == "dp" and knots == 1 and dp_opts.get("knot_every", 1) == 1
             and float(dp_opts.get("gamma_step_deg", 1.0)) == step)
+
+
+def _same_grid(problem, runs) -> bool:
+    """Greedy can walk the ladder the DP of this command already built (same grid)."""
+    dp = runs.get("dp")
+    if dp is None or isinstance(dp, dict) or "ladder" not in dp.extra:
+        return False
+    opts = problem.settings.get("greedy", {})
+    return (dp.options.get("knot_every", 1) == 1
+            and float(opts.get("gamma_step_deg", 1.0)) == float(dp.options.get("gamma_step_deg", 1.0))
+            and float(opts.get("angle_min_deg", -180.0)) == float(dp.options.get("angle_min_deg", -180.0))
+            and float(opts.get("angle_max_deg", 180.0)) == float(dp.options.get("angle_max_deg", 180.0)))
 
 
 def _run_order(problem, methods: list) -> list:

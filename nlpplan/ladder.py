@@ -9,6 +9,7 @@ The DP, greedy, grid and PSO methods all work on these nodes.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ class Ladder:
     layers: list
     rejected: list  # per point: dict reason -> count
     n_evaluations: int
+    build_seconds: float = 0.0  # wall time of build_ladder (reused ladders report it honestly)
 
     def empty_points(self) -> list[int]:
         return [k for k, layer in enumerate(self.layers) if layer.size == 0]
@@ -93,6 +95,7 @@ def ik_nodes(robot, T_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
                  chunk_targets: int = 20000) -> Ladder:
     """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad."""
+    t0 = time.perf_counter()
     comp = problem.compiled()
     robot = problem.robot
     angles = np.asarray(angles, dtype=float)
@@ -134,7 +137,7 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
                 reasons[name] = int(bad.sum())
             rejected[start + local] = reasons
     progress.update("IK and indices of the ladder nodes", len(points), len(points))
-    return Ladder(angles, layers, rejected, n_eval)
+    return Ladder(angles, layers, rejected, n_eval, time.perf_counter() - t0)
 
 
 def angle_grid(step: float, lower: float = -np.pi, upper: float = np.pi) -> np.ndarray:

@@ -40,6 +40,8 @@ def solve(problem, method: str = "ipopt", **options):
     merged = dict(problem.settings.get(method, {}))
     merged.update(options)
     allowed = method_options(method)
+    if "ladder" in inspect.signature(METHODS[method]).parameters:
+        allowed = allowed + ["ladder"]  # a prebuilt ladder on the same grid (internal reuse)
     for key in merged:
         if key not in allowed:
             hint = difflib.get_close_matches(key, allowed, n=1)

@@ -47,6 +47,7 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
     options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg}
     t0 = time.perf_counter()
+    reused = ladder is not None
     if ladder is None:
         ladder = build_ladder(problem, angle_grid(math.radians(gamma_step_deg), math.radians(angle_min_deg),
                                                   math.radians(angle_max_deg)))
@@ -71,5 +72,6 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
     Q = np.array([layers[k].q[i] for k, i in enumerate(path)])
     return finish(problem, "greedy", Q, status="feasible",
                   message=f"greedy single-step descent on a {gamma_step_deg:g}° grid",
-                  nfev=ladder.n_evaluations, timings={"build": t1 - t0, "solve": t2 - t1},
-                  options=options)
+                  nfev=ladder.n_evaluations,
+                  timings={"build": ladder.build_seconds if reused else t1 - t0, "solve": t2 - t1},
+                  options=options, extra={"ladder_reused": reused})
