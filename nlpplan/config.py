@@ -217,7 +217,7 @@ class Section:
         return value
 
     def integer(self, key: str, *, required: bool = True, default: int | None = None,
-                minimum: int | None = None) -> int | None:
+                minimum: int | None = None, maximum: int | None = None) -> int | None:
         value = self._get(key, required, default)
         if value is _MISSING:
             return None
@@ -229,11 +229,17 @@ class Section:
         if minimum is not None and value < minimum:
             self._error(key, f"must be >= {minimum}, got {value}")
             return None
+        if maximum is not None and value > maximum:
+            self._error(key, f"must be <= {maximum}, got {value}")
+            return None
         return value
 
     def section(self, key: str, *, required: bool = True) -> "Section | None":
         value = self._get(key, required, None)
         if value is _MISSING or value is None:
+            return None
+        if not isinstance(value, dict):
+            self._error(key, f"expected a table, got {type(value).__name__} {value!r}")
             return None
         return Section(value, self.source, self.key_path(key), self.errors)
 

@@ -20,6 +20,8 @@ from .robot import BUILTIN_ROBOTS, load_robot, robot_from_section, tool_from_sec
 
 KINDS = ("milling_path", "milling_positions", "dwell_point", "polishing_raster")
 METHOD_NAMES = ("ipopt", "dp", "greedy", "pso", "grid")
+TASK_SECTIONS = ("path", "milling", "positions", "milling_sets", "dwell", "raster")
+MAX_POINTS = 1_000_000
 CUSTOM_QUANTITIES = {
     # name: (builder(ctx, joint) -> expr, scale from file unit to SI, unit text)
     "q_deg": (lambda ctx, j: ctx.q[j], math.pi / 180.0, "deg"),
@@ -77,6 +79,9 @@ def _build(root: Section, path: Path, source: str):
     constraints, customs = _constraints(root)
     settings = _settings(root)
     task, spin = None, "fixed"
+    if kind is None:
+        for name in TASK_SECTIONS:  # the kind is wrong or missing: say that, not "unknown key"
+            root.raw(name)
     if kind == "milling_path":
         task = _milling_task(root, path, workpiece)
     elif kind == "milling_positions":
@@ -102,6 +107,13 @@ def _robot(root: Section, path: Path):
     if sec is None:
         return None
     robot = None
+    given = [k for k in ("builtin", "file", "kinematics") if sec.has(k)]
+    if len(given) > 1:
+        sec.error(None, f"give only one of builtin, file or an inline robot table, got {', '.join(given)}")
+        for k in ("builtin", "file", "kinematics", "name", "joints", "notes", "process_limits_deg"):
+            sec.raw(k)
+        sec.finish()
+        return None
     if sec.has("builtin"):
         name = sec.string("builtin", choices=list(BUILTIN_ROBOTS))
         robot = load_robot(name) if name else None
@@ -128,15 +140,16 @@ def _robot(root: Section, path: Path):
                 if values is not None:
                     if not values[0] < values[1]:
                         limits.error(key, f"min {values[0]:g} deg must be below max {values[1]:g} deg")
-                    else:
-                        extra[j] = np.radians(values)
+                        continue
+                    r_lo, r_hi = np.degrees(robot.joint_limits[j])
+                    if not max(values[0], r_lo) < min(values[1], r_hi):
+                        limits.error(key, f"process limits [{values[0]:g}, {values[1]:g}] deg do not overlap joint "
+                                          f"{j + 1}'s range [{r_lo:g}, {r_hi:g}] deg")
+                        continue
+                    extra[j] = np.radians(values)
         limits.finish()
         if not root.errors.errors:
             robot = robot.with_joint_limits(extra)
-            for j in range(6):
-                lo, hi = robot.joint_limits[j]
-                if not lo < hi:
-                    limits.error(f"q{j + 1}", "process limits do not overlap the robot's joint limits")
     sec.finish()
     return robot
 
@@ -227,30 +240,91 @@ def _custom(sec: Section):
                             math.inf if hi is None else hi * scale)
 
 
+#: Allowed values of string method options.
+OPTION_CHOICES = {"warm_start": ("dp", "greedy", "given"), "hessian": ("exact", "limited-memory"),
+                  "linear_solver": ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "spral")}
+#: Numeric method options that must be > 0 (the rest must be >= 0 unless they are angles).
+POSITIVE_OPTIONS = {"gamma_step_deg", "spin_step_deg", "coarse_step_deg", "particles", "iterations",
+                    "max_iter", "tol", "objective_scale", "starts", "knot_every", "mu_init"}
+ANGLE_OPTIONS = {"angle_min_deg", "angle_max_deg"}
+
+
 def _settings(root: Section) -> dict:
+    """``[methods.<name>]`` options, each checked against the method's own signature."""
+    import inspect
+
     sec = root.section("methods", required=False)
     settings: dict = {}
     if sec is None:
         return settings
-    from .solvers import method_options
+    from .solvers import METHODS, method_options
 
     for method in METHOD_NAMES:
         sub = sec.section(method, required=False)
         if sub is None:
             continue
-        allowed = [o for o in method_options(method) if o not in ("log_file", "initial_q", "warm_solution")]
+        hidden = ("log_file", "initial_q", "warm_solution")
+        allowed = [o for o in method_options(method) if o not in hidden]
+        defaults = {name: par.default for name, par in inspect.signature(METHODS[method]).parameters.items()}
         opts = {}
         for key, value in sub.data.items():
-            if key in allowed:
-                sub.raw(key)
-                if not isinstance(value, (bool, int, float, str)):
-                    sub.error(key, f"expected a number, a string or true/false, got {value!r}")
-                    continue
-                opts[key] = value
+            if key not in allowed:
+                continue
+            sub.raw(key)
+            checked = _check_option(sub, key, value, defaults[key])
+            if checked is not None:
+                opts[key] = checked
+        lo, hi = opts.get("angle_min_deg", -180.0), opts.get("angle_max_deg", 180.0)
+        if not lo < hi:
+            sub.error("angle_min_deg", f"must be below angle_max_deg ({lo:g} >= {hi:g} deg)")
         sub.finish(extra_known=allowed)
         settings[method] = opts
     sec.finish()
     return settings
+
+
+def _check_option(sub: Section, key: str, value, default):
+    """One method option, typed by its default value; None (and an error) when invalid."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            sub.error(key, f"expected true or false, got {value!r}")
+            return None
+        return value
+    if key in OPTION_CHOICES or isinstance(default, str):
+        choices = OPTION_CHOICES.get(key)
+        if not isinstance(value, str) or (choices and value not in choices):
+            allowed = f"one of {', '.join(map(repr, choices))}" if choices else "a string"
+            sub.error(key, f"expected {allowed}, got {value!r}")
+            return None
+        return value
+    integer = isinstance(default, int) or key in ("seed",)
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, int):
+            sub.error(key, f"expected an integer, got {value!r}")
+            return None
+        minimum = 1 if key in POSITIVE_OPTIONS else 0
+        if value < minimum:
+            sub.error(key, f"must be >= {minimum}, got {value}")
+            return None
+        return value
+    unit = " deg" if key.endswith("_deg") else ""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        sub.error(key, f"expected a number{' (deg)' if unit else ''}, got {value!r}")
+        return None
+    if not math.isfinite(value):
+        sub.error(key, f"expected a finite number{' (deg)' if unit else ''}, got {value!r}")
+        return None
+    value = float(value)
+    if key in POSITIVE_OPTIONS and not value > 0:
+        sub.error(key, f"must be > 0{unit}, got {value:g}")
+        return None
+    if key in ANGLE_OPTIONS and not -360.0 <= value <= 360.0:
+        sub.error(key, f"must be within [-360, 360] deg, got {value:g}")
+        return None
+    if key not in POSITIVE_OPTIONS and key not in ANGLE_OPTIONS and value < 0:
+        sub.error(key, f"must be >= 0{unit}, got {value:g}")
+        return None
+    return value
 
 
 def _force_components(root: Section, sec: Section | None = None):
@@ -319,14 +393,22 @@ def _milling_task(root: Section, path: Path, workpiece):
             return None
     start = sec.numbers("start_mm", 3, unit="mm")
     end = sec.numbers("end_mm", 3, unit="mm")
-    n_points = sec.integer("points", required=False, default=None, minimum=2)
+    n_points = sec.integer("points", required=False, default=None, minimum=2, maximum=MAX_POINTS)
     spacing = sec.number("spacing_mm", required=False, default=None, positive=True, unit="mm")
     axis = sec.numbers("cutter_axis", 3)
     feed = sec.numbers("feed_direction", 3, required=False, default=None)
     sec.finish()
-    if (n_points is None) == (spacing is None):
+    if sec.has("points") == sec.has("spacing_mm"):
         sec.error(None, "give exactly one of points or spacing_mm")
         return None
+    if n_points is None and spacing is None:
+        return None
+    if spacing is not None and start is not None and end is not None:
+        count = float(np.linalg.norm(end - start)) / spacing
+        if not count <= MAX_POINTS:
+            sec.error("spacing_mm", f"{spacing:g} mm gives {count:.3g} CL points on this path; at most "
+                                    f"{MAX_POINTS} are allowed")
+            return None
     if any(v is None for v in (start, end, axis, F)) or (start is not None and end is not None and np.allclose(start, end)):
         if start is not None and end is not None and np.allclose(start, end):
             sec.error("end_mm", "the path has zero length (start_mm == end_mm)")
@@ -357,7 +439,14 @@ def _dwell_section(sec: Section):
     radius = sec.number("bonnet_radius_mm", positive=True, unit="mm")
     compression = sec.number("compression_mm", required=False, default=0.0, nonnegative=True, unit="mm")
     force = sec.number("normal_force_N", nonnegative=True, unit="N")
-    return precession, radius, compression, force
+    if radius is not None and compression is not None and not compression < radius:
+        sec.error("compression_mm", f"must be below the bonnet radius {radius:g} mm, got {compression:g} mm")
+        compression = None
+    normal = sec.numbers("normal", 3)
+    if normal is not None and not np.linalg.norm(normal) > 1e-12:
+        sec.error("normal", f"the surface normal must be a non-zero vector, got {normal.tolist()}")
+        normal = None
+    return precession, radius, compression, force, normal
 
 
 def _dwell_task(root: Section, workpiece):
@@ -367,8 +456,7 @@ def _dwell_task(root: Section, workpiece):
     if sec is None:
         return None, "fixed"
     point = sec.numbers("point_mm", 3, unit="mm")
-    normal = sec.numbers("normal", 3)
-    precession, radius, compression, force = _dwell_section(sec)
+    precession, radius, compression, force, normal = _dwell_section(sec)
     spin = sec.string("spin", required=False, default="fixed", choices=["fixed", "free"])
     sec.finish()
     if any(v is None for v in (point, normal, precession, radius, compression, force, spin)):
@@ -391,8 +479,7 @@ def _raster_task(root: Section, workpiece):
     if sec is None:
         return None
     points = sec.matrix("points_mm", 3, unit="mm")
-    normal = sec.numbers("normal", 3)
-    precession, radius, compression, force = _dwell_section(sec)
+    precession, radius, compression, force, normal = _dwell_section(sec)
     vf = sec.number("feed_mm_per_s", positive=True, unit="mm/s")
     sec.finish()
     if any(v is None for v in (points, normal, precession, radius, compression, force, vf)):

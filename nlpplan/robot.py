@@ -332,6 +332,9 @@ def tool_from_section(section: Section) -> Tool | None:
             T = np.array(matrix)
             T[:3, 3] = units.mm_to_m(T[:3, 3])
             _rotation_error(section, "matrix", T[:3, :3])
+            if np.max(np.abs(T[3] - [0, 0, 0, 1])) > 1e-12:
+                section.error("matrix", f"last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+                T = None
     else:
         translation = section.numbers("translation_mm", 3, unit="mm")
         rpy = section.numbers("rpy_deg", 3, unit="deg", required=False, default=(0.0, 0.0, 0.0))
@@ -345,6 +348,8 @@ def tool_from_section(section: Section) -> Tool | None:
         series_section.finish()
     section.finish()
     if T is None or axis is None or (series_section is not None and series is None):
+        return None
+    if np.max(np.abs(T[3] - [0, 0, 0, 1])) > 1e-12:
         return None
     if np.max(np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3))) > 1e-6 or np.linalg.det(T[:3, :3]) < 0:
         return None
