@@ -143,8 +143,8 @@ def _robot(root: Section, path: Path):
                         continue
                     r_lo, r_hi = np.degrees(robot.joint_limits[j])
                     if not max(values[0], r_lo) < min(values[1], r_hi):
-                        limits.error(key, f"process limits [{values[0]:g}, {values[1]:g}] deg do not overlap joint "
-                                          f"{j + 1}'s range [{r_lo:g}, {r_hi:g}] deg")
+                        limits.error(key, f"process limits do not overlap joint {j + 1}'s range [{r_lo:g}, {r_hi:g}] "
+                                          f"deg (got [{values[0]:g}, {values[1]:g}] deg)")
                         continue
                     extra[j] = np.radians(values)
         limits.finish()

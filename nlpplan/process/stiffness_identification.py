@@ -520,8 +520,9 @@ class StiffnessMeasurements(NamedTuple):
 
 def _suggest(name: str) -> str:
     """' (did you mean 'x'?)' for the closest known column, or ''."""
-    match = difflib.get_close_matches(name, CSV_COLUMNS, n=1, cutoff=0.6)
-    return f" (did you mean {match[0]!r}?)" if match else ""
+    lower = {column.lower(): column for column in CSV_COLUMNS}
+    match = difflib.get_close_matches(name.lower(), list(lower), n=1, cutoff=0.6)
+    return f" (did you mean {lower[match[0]]!r}?)" if match else ""
 
 
 def _check_header(fields: list[str], source: str, line: int) -> list[str]:
