@@ -64,7 +64,6 @@ def ik_nodes(robot, T_tcp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
             np.zeros(len(T_tcp), int)
         return np.array(qs).reshape(-1, 6), np.asarray(targets, dtype=int), reach
     branches, ok = closed_form_branches(robot, flange_targets(robot, T_tcp))
-    n = T_tcp.shape[0]
     reach = ok.sum(axis=1)
     lo, hi = robot.joint_limits[:, 0], robot.joint_limits[:, 1]
     eps = 1e-12

@@ -25,17 +25,15 @@ Files (CL CSV) are in mm with the unit in the column name; everything in memory 
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import difflib
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from .csvfiles import atomic_write_text, is_number, parse_number
 from .errors import ConfigError, ModelError
 from .frames import (
     MIN_FEED_ANGLE,
@@ -638,7 +636,7 @@ class CLPath:
 def _parse_header(fields: list[str], source: str, line: int) -> list[str]:
     names = [f.strip().lower() for f in fields]
     where = {"source": source, "key": f"line {line}"}
-    if all(_is_number(f) for f in names):
+    if all(is_number(f) for f in names):
         raise ConfigError("no header row: the first row holds numbers; the file must start with "
                           f"a header naming its columns ({', '.join(_REQUIRED)}, ...)", **where)
     for col, name in enumerate(names, start=1):
@@ -660,26 +658,6 @@ def _parse_header(fields: list[str], source: str, line: int) -> list[str]:
         raise ConfigError(f"feed direction needs all of fx, fy, fz; got only {', '.join(present)}",
                           **where)
     return names
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _parse_number(text: str, column: str, source: str, line: int) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = None
-    if value is None or not np.isfinite(value):
-        adjective = "a number" if value is None else "a finite number"
-        raise ConfigError(f"column {column}: expected {adjective}, got {text!r}",
-                          source=source, key=f"line {line}")
-    return value
 
 
 def _file_direction(values: list[float], name: str, source: str, line: int) -> list[float]:
@@ -738,7 +716,7 @@ def read_cl_csv(path) -> CLPath:
     table = {name: [] for name in header}
     lines = []
     for line, fields in rows:
-        values = {col: _parse_number(text, col, source, line) for col, text in zip(header, fields)}
+        values = {col: parse_number(text, col, source, line) for col, text in zip(header, fields)}
         axis = _file_direction([values["i"], values["j"], values["k"]], "cutter axis (i, j, k)",
                                source, line)
         values["i"], values["j"], values["k"] = axis
@@ -796,26 +774,6 @@ def _to_mm_exact(values) -> np.ndarray:
     return mm
 
 
-def _atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    target = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    except OSError as exc:
-        raise ConfigError(f"cannot write CL file: {exc}", source=str(path)) from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def write_cl_csv(path, cl: CLPath) -> None:
     """Write ``cl`` as a CL CSV (mm) that :func:`read_cl_csv` reads back to identical arrays.
 
@@ -835,7 +793,7 @@ def write_cl_csv(path, cl: CLPath) -> None:
     lines = [",".join(names)]
     for k in range(cl.n_points):
         lines.append(",".join(repr(float(columns[n][k])) for n in names))
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n", what="CL file")
 
 
 def milling_task_from_cl(cl: CLPath, *, feed_speed=None, force_components=None,

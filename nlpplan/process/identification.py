@@ -19,13 +19,13 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
 import numpy as np
 
 from .. import units
+from ..csvfiles import atomic_write_text, csv_text, is_number, parse_number
 from ..errors import ConfigError, ModelError
 from .milling import (COEFFICIENT_NAMES, MODES, Cutter, MillingCoefficients,
                       average_force_matrix)
@@ -245,15 +245,8 @@ _POSITIVE_COLUMNS = ("spindle_rpm", "ae_mm", "ap_mm", "vf_mm_per_s")
 
 
 def _parse_number(text: str, column: str, source: str, line: int) -> float:
-    """One CSV cell as a finite float, else ConfigError at ``source: line N``."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(f"column {column}: expected a number, got {text!r}",
-                          source=source, key=f"line {line}") from None
-    if not math.isfinite(value):
-        raise ConfigError(f"column {column}: expected a finite number, got {text!r}",
-                          source=source, key=f"line {line}")
+    """One CSV cell as a finite float (> 0 for rpm, depths, feed), else a located ConfigError."""
+    value = parse_number(text, column, source, line)
     if column in _POSITIVE_COLUMNS and value <= 0.0:
         raise ConfigError(f"column {column}: must be > 0, got {text!r}",
                           source=source, key=f"line {line}")
@@ -264,7 +257,7 @@ def _check_header(fields: list[str], source: str, line: int) -> list[str]:
     """Header names, stripped; every column of :data:`CSV_COLUMNS` exactly once."""
     names = [name.strip() for name in fields]
     expected = ", ".join(CSV_COLUMNS)
-    if all(_is_number(name) for name in names if name):
+    if all(is_number(name) for name in names if name):
         raise ConfigError(f"missing header row; expected the columns {expected}",
                           source=source, key=f"line {line}")
     unknown = [n for n in names if n not in CSV_COLUMNS]
@@ -281,15 +274,6 @@ def _check_header(fields: list[str], source: str, line: int) -> list[str]:
         raise ConfigError(f"{'; '.join(problems)}; expected the columns {expected}",
                           source=source, key=f"line {line}")
     return names
-
-
-def _is_number(text: str) -> bool:
-    """Whether ``text`` parses as a float."""
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def read_force_csv(path) -> tuple[ForceRecord, ...]:
@@ -339,20 +323,6 @@ def write_force_csv(path, records) -> None:
     """Write records (as accepted by :func:`identify_coefficients`) to a CSV file in the
     format of :func:`read_force_csv`; atomic (temporary file, then rename)."""
     rows = _as_records(records)
-    target = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(target))
-    handle = tempfile.NamedTemporaryFile("w", newline="", encoding="utf-8", dir=directory,
-                                         prefix=".tmp-", suffix=".csv", delete=False)
-    try:
-        with handle:
-            writer = csv.writer(handle)
-            writer.writerow(CSV_COLUMNS)
-            for r in rows:
-                writer.writerow([repr(float(v)) for v in (
-                    r.spindle_rpm, units.m_to_mm(r.ae), units.m_to_mm(r.ap),
-                    units.m_to_mm(r.vf), r.Fx, r.Fy, r.Fz)])
-        os.replace(handle.name, target)
-    except BaseException:
-        if os.path.exists(handle.name):
-            os.unlink(handle.name)
-        raise
+    table = [[repr(float(v)) for v in (r.spindle_rpm, units.m_to_mm(r.ae), units.m_to_mm(r.ap),
+                                       units.m_to_mm(r.vf), r.Fx, r.Fy, r.Fz)] for r in rows]
+    atomic_write_text(path, csv_text(CSV_COLUMNS, table), what="force CSV")

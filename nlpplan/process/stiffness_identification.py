@@ -34,7 +34,6 @@ import csv
 import difflib
 import math
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from typing import Mapping, NamedTuple
@@ -42,6 +41,7 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from .. import units
+from ..csvfiles import atomic_write_text, csv_text, is_number, parse_number
 from ..errors import ConfigError, ModelError
 
 __all__ = [
@@ -529,7 +529,7 @@ def _check_header(fields: list[str], source: str, line: int) -> list[str]:
     """Header names, stripped and validated against :data:`CSV_COLUMNS`."""
     names = [name.strip() for name in fields]
     where = {"source": source, "key": f"line {line}"}
-    if all(_is_number(name) for name in names if name):
+    if all(is_number(name) for name in names if name):
         raise ConfigError(f"missing header row; expected the columns {', '.join(CSV_COLUMNS)} "
                           f"(moment columns optional)", **where)
     problems = [f"unknown column {name!r}{_suggest(name)}"
@@ -548,28 +548,6 @@ def _check_header(fields: list[str], source: str, line: int) -> list[str]:
     if problems:
         raise ConfigError("; ".join(problems), **where)
     return names
-
-
-def _is_number(text: str) -> bool:
-    """Whether ``text`` parses as a float."""
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _parse_number(text: str, column: str, source: str, line: int) -> float:
-    """One CSV cell as a finite float, else ConfigError at ``source: line N``."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(f"column {column}: expected a number, got {text!r}",
-                          source=source, key=f"line {line}") from None
-    if not math.isfinite(value):
-        raise ConfigError(f"column {column}: expected a finite number, got {text!r}",
-                          source=source, key=f"line {line}")
-    return value
 
 
 def _read_lines(source: str) -> list[str]:
@@ -604,7 +582,7 @@ def read_stiffness_csv(path) -> StiffnessMeasurements:
         if len(fields) != len(header):
             raise ConfigError(f"expected {len(header)} fields ({', '.join(header)}), "
                               f"got {len(fields)}", source=source, key=f"line {line_number}")
-        rows.append({column: _parse_number(cell.strip(), column, source, line_number)
+        rows.append({column: parse_number(cell.strip(), column, source, line_number)
                      for column, cell in zip(header, fields)})
     if header is None:
         raise ConfigError(f"empty file; expected a header row {', '.join(_REQUIRED_COLUMNS)} "
@@ -635,20 +613,6 @@ def write_stiffness_csv(path, q, wrenches, deflections, *, comment: str | None =
     columns = CSV_COLUMNS if with_moments else _REQUIRED_COLUMNS
     load = wrenches if with_moments else wrenches[:, :3]
     table = np.hstack([units.rad_to_deg(q), load, units.m_to_mm(deflections)])
-    target = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(target))
-    handle = tempfile.NamedTemporaryFile("w", newline="", encoding="utf-8", dir=directory,
-                                         prefix=".tmp-", suffix=".csv", delete=False)
-    try:
-        with handle:
-            for text in (comment.splitlines() if comment else ()):
-                handle.write(f"# {text}\n")
-            writer = csv.writer(handle)
-            writer.writerow(columns)
-            for row in table:
-                writer.writerow([repr(float(v)) for v in row])
-        os.replace(handle.name, target)
-    except BaseException:
-        if os.path.exists(handle.name):
-            os.unlink(handle.name)
-        raise
+    body = [[repr(float(v)) for v in row] for row in table]
+    atomic_write_text(path, csv_text(columns, body, comment.splitlines() if comment else ()),
+                      what="stiffness CSV")

@@ -118,7 +118,6 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     if M == 1:
         options.update({"starts": starts, "coarse_step_deg": coarse_step_deg})
         return _solve_dwell(problem, options)
-    t0 = time.perf_counter()
     notes = []
     warm_fun = None
     if warm_solution is not None:
