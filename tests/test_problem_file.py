@@ -102,3 +102,24 @@ def test_missing_file_and_malformed_toml(tmp_path):
     path.write_text("[problem\nname = 1")
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 2 and "broken.toml: invalid TOML" in result.output
+
+
+def test_path_from_a_cam_csv_equals_the_generated_path(tmp_path):
+    from nlpplan.tasks import CLPath, write_cl_csv
+
+    ref = load_problem(PROBLEMS / "milling_path.toml")
+    cl = CLPath(positions=ref.points, axes=ref.tool_axes)
+    write_cl_csv(tmp_path / "path.csv", cl)
+    text = GOOD.replace('''start_mm = [200, 2000, 1100]
+end_mm = [200, 2400, 1100]
+points = 5                       # 4 segments of 100 mm (seed 001 Eq. 12, sign corrected)
+cutter_axis = [0, 0, 1]          # vertical spindle, tip down: axis points up into the spindle''', 'csv = "path.csv"')
+    assert 'csv = "path.csv"' in text
+    (tmp_path / "from_csv.toml").write_text(text)
+    p = load_problem(tmp_path / "from_csv.toml")
+    np.testing.assert_allclose(p.points, ref.points, atol=1e-15)
+    np.testing.assert_allclose(p.task.forces, ref.task.forces, atol=1e-12)
+    np.testing.assert_allclose(p.max_joint_step, ref.max_joint_step, rtol=1e-12)
+    dp_ref = nlpplan.solve(ref, "dp", gamma_step_deg=5.0)
+    dp_csv = nlpplan.solve(p, "dp", gamma_step_deg=5.0)
+    assert dp_csv.fun == pytest.approx(dp_ref.fun, rel=1e-12)
