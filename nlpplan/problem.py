@@ -402,11 +402,31 @@ class Problem:
                                 task.forces, fc, rho, np.arange(m, dtype=float)])
 
     def target_frames(self, point_indices, angles, spin=0.0) -> np.ndarray:
-        """Base←TCP targets (len(points), G, 4, 4) for redundant angles ``angles`` (G,) rad."""
+        """Base←TCP targets (len(points), G, 4, 4) for redundant angles ``angles`` rad.
+
+        ``angles`` is (G,) for the same grid at every point, or (len(points), G) per point.
+        Only the requested points are computed (cost O(len(points)·G), not O(M·G)).
+        """
+        from .frames import homogeneous, tcp_rotation
+        from .tasks import bonnet_axis, spin_reference
+
+        idx = np.atleast_1d(np.asarray(point_indices, dtype=int))
+        ang = np.asarray(angles, dtype=float)
+        ang = np.broadcast_to(ang if ang.ndim == 2 else ang[None, :], (idx.size, ang.shape[-1]))
+        task = self.task
         axis_name = self.robot.tool.axis_name
-        frames = self.task.tcp_frames(np.asarray(angles, dtype=float)[None, :], axis_name=axis_name,
-                                      spin=spin)
-        return frames[np.asarray(point_indices)]
+        if task.kind == "milling":
+            R = tcp_rotation(axis_name, task.axes[idx][:, None, :], task.refs[idx][:, None, :], ang)
+        else:
+            dwell = [task.dwell_points[i] for i in idx]
+            n = np.array([d.normal for d in dwell])[:, None, :]
+            zero = np.array([d.alpha_zero for d in dwell])[:, None, :]
+            rho = np.array([d.precession for d in dwell])[:, None]
+            b = bonnet_axis(n, zero, rho, ang)
+            ref = spin_reference(n, zero, rho, ang)
+            R = tcp_rotation(axis_name, b, ref, np.broadcast_to(np.asarray(spin, dtype=float), ang.shape))
+        p = np.broadcast_to(task.positions[idx][:, None, :], R.shape[:-2] + (3,))
+        return homogeneous(R, p)
 
     def angle_of(self, Q: np.ndarray) -> np.ndarray:
         """The redundant angle (γ or α, rad) realised by configurations Q (M, 6), one per point."""

@@ -123,3 +123,14 @@ cutter_axis = [0, 0, 1]          # vertical spindle, tip down: axis points up in
     dp_ref = nlpplan.solve(ref, "dp", gamma_step_deg=5.0)
     dp_csv = nlpplan.solve(p, "dp", gamma_step_deg=5.0)
     assert dp_csv.fun == pytest.approx(dp_ref.fun, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["milling_path.toml", "bonnet_point.toml"])
+def test_target_frames_of_a_subset_equal_the_task_frames(name):
+    p = load_problem(PROBLEMS / name)
+    angles = np.radians([-170.0, -20.0, 0.0, 33.0, 179.0])
+    full = p.task.tcp_frames(angles[None, :], axis_name=p.robot.tool.axis_name)
+    idx = np.arange(p.n_points)[::-1]
+    np.testing.assert_allclose(p.target_frames(idx, angles), full[idx], atol=1e-15)
+    per_point = np.tile(angles[:1], (p.n_points, 1))
+    np.testing.assert_allclose(p.target_frames(np.arange(p.n_points), per_point)[:, 0], full[:, 0], atol=1e-15)

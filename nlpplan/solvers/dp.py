@@ -123,10 +123,12 @@ def gamma_rates(problem, Q: np.ndarray, angles: np.ndarray, h: float = 1e-4) -> 
     M = len(Q)
     rates = np.zeros((M, 6))
     for sign in (-1.0, 1.0):
-        T = np.stack([problem.target_frames([k], [angles[k] + sign * h])[0, 0] for k in range(M)])
+        T = problem.target_frames(np.arange(M), (np.asarray(angles) + sign * h)[:, None])[:, 0]
         q_all, target, _ = ik_nodes(problem.robot, T)
+        starts = np.searchsorted(target, np.arange(M), side="left")
+        ends = np.searchsorted(target, np.arange(M), side="right")
         for k in range(M):
-            cand = q_all[target == k]
+            cand = q_all[starts[k]:ends[k]]
             if cand.size:
                 nearest = cand[np.argmin(np.max(np.abs(cand - Q[k]), axis=1))]
                 rates[k] = np.maximum(rates[k], np.abs(nearest - Q[k]) / h)

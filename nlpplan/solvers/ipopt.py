@@ -175,7 +175,7 @@ def interpolate_knots(problem, knot_solution) -> np.ndarray:
     Qk = knot_solution.extra["knot_q"]
     M = problem.n_points
     all_angles = np.interp(np.arange(M), knots, angles)
-    T = np.stack([problem.target_frames([k], [all_angles[k]])[0, 0] for k in range(M)])
+    T = problem.target_frames(np.arange(M), all_angles[:, None])[:, 0]
     q_all, target, _ = ik_nodes(problem.robot, T)
     starts = np.searchsorted(target, np.arange(M), side="left")
     ends = np.searchsorted(target, np.arange(M), side="right")
