@@ -85,7 +85,32 @@ def compiled(fn: ca.Function) -> ca.Function:
     return ext
 
 
-def compiled_nlp_library(solver: ca.Function) -> str | None:
+def nlp_cache_key(point_function: ca.Function, n_points: int, finite_steps, objective_scale: float,
+                  hessian: str) -> str:
+    """Cache key of a whole-path NLP: everything its generated code depends on.
+
+    The per-point function's serialisation (robot, tool, objective and constraint structure),
+    the number of points, which smoothness rows exist, the objective scale and the Hessian
+    option; parameters and bounds are run-time inputs and not part of the code.
+    """
+    import numpy as np
+
+    digest = hashlib.sha256()
+    for part in (point_function.serialize(), str(n_points), np.asarray(finite_steps, dtype=bool).tobytes().hex(),
+                 repr(float(objective_scale)), hessian, ca.__version__, " ".join(_NLP_FLAGS), sys.platform):
+        digest.update(part.encode() if isinstance(part, str) else part)
+    return digest.hexdigest()[:24]
+
+
+def cached_library(key: str) -> str | None:
+    """The path of an already compiled NLP library for ``key``, or None."""
+    if compiler() is None:
+        return None
+    lib = cache_dir() / f"nlp_{key}.so"
+    return str(lib) if lib.exists() else None
+
+
+def compiled_nlp_library(solver: ca.Function, key: str) -> str | None:
     """Generate the C code of an ``nlpsol``'s functions, compile it once (cached), return the path.
 
     Returns None (and says so once) when no compiler is available or compiling fails: the
@@ -97,6 +122,9 @@ def compiled_nlp_library(solver: ca.Function) -> str | None:
                   "(correct, but several times slower); install gcc or set CC")
         return None
     folder = cache_dir()
+    lib = folder / f"nlp_{key}.so"
+    if lib.exists():
+        return str(lib)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -107,15 +135,10 @@ def compiled_nlp_library(solver: ca.Function) -> str | None:
                 solver.generate_dependencies("nlp.c")
             finally:
                 os.chdir(cwd)
-            source = src.read_text()
-            digest = hashlib.sha256((source + ca.__version__ + " ".join(_NLP_FLAGS) + sys.platform)
-                                    .encode()).hexdigest()[:24]
-            lib = folder / f"nlp_{digest}.so"
-            if not lib.exists():
-                out = Path(tmp) / lib.name
-                subprocess.run([cc, *_NLP_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
-                               capture_output=True, timeout=1800)
-                os.replace(out, lib)
+            out = Path(tmp) / lib.name
+            subprocess.run([cc, *_NLP_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
+                           capture_output=True, timeout=1800)
+            os.replace(out, lib)
         return str(lib)
     except (OSError, subprocess.SubprocessError) as exc:
         _say_once(f"compiling the NLP's generated C code failed ({exc.__class__.__name__}): IPOPT "

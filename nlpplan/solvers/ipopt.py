@@ -35,32 +35,13 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     """The IPOPT solver of the whole-path NLP, its bounds, and the parameter vector.
 
     With ``codegen`` the NLP's functions (objective, constraints and their derivatives) are
-    generated as C, compiled once and cached on disk (see :mod:`nlpplan.codegen`); a repeated
-    solve of a problem of the same structure and size then loads the library directly.
+    generated as C, compiled once and cached on disk (see :mod:`nlpplan.codegen`), keyed by the
+    per-point function, the number of points and the constraint layout: a repeated solve of a
+    problem of the same structure and size loads the library without building anything.
     """
     comp = problem.compiled()
-    X = ca.MX.sym("Q", 6, M)
-    Pm = ca.MX.sym("P", comp.parameters.shape[1], M)
-    mapped = comp.point_nlp.map(M, "serial") if M > 1 else comp.point_nlp
-    f_row, G = mapped(X, Pm)
-    objective = objective_scale * ca.sum2(f_row)
-    g_parts = [ca.vec(G)]
-    lbg = [np.tile(comp.g_lower, M)]
-    ubg = [np.tile(comp.g_upper, M)]
-    if M > 1:
-        step = problem.max_joint_step  # (M-1, 6)
-        finite = np.isfinite(step)
-        D = X[:, 1:] - X[:, :-1]
-        if finite.all():
-            g_parts.append(ca.vec(D))
-            lbg.append((-step).ravel())
-            ubg.append(step.ravel())
-        elif finite.any():
-            rows = [D[j, k] for k in range(M - 1) for j in range(6) if finite[k, j]]
-            g_parts.append(ca.vertcat(*rows))
-            lbg.append(np.array([-step[k, j] for k in range(M - 1) for j in range(6) if finite[k, j]]))
-            ubg.append(np.array([step[k, j] for k in range(M - 1) for j in range(6) if finite[k, j]]))
-    nlp = {"x": ca.vec(X), "p": ca.vec(Pm), "f": objective, "g": ca.vertcat(*g_parts)}
+    finite = np.isfinite(problem.max_joint_step) if M > 1 else np.zeros((0, 6), dtype=bool)
+    lbg, ubg = _constraint_bounds(problem, comp, M, finite)
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
@@ -70,18 +51,56 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     if log_file:
         opts["ipopt.output_file"] = log_file
         opts["ipopt.file_print_level"] = 5
-    solver = ca.nlpsol("posture_nlp", "ipopt", nlp, opts)
+    solver = None
+    key = None
     if codegen:
-        from ..codegen import compiled_nlp_library
+        from ..codegen import cached_library, nlp_cache_key
 
-        library = compiled_nlp_library(solver)
+        key = nlp_cache_key(comp.point_nlp, M, finite, objective_scale, hessian)
+        library = cached_library(key)
         if library is not None:
             solver = ca.nlpsol("posture_nlp", "ipopt", library, opts)
+    if solver is None:
+        solver = ca.nlpsol("posture_nlp", "ipopt", _symbolic_nlp(comp, M, finite, objective_scale), opts)
+        if codegen:
+            from ..codegen import compiled_nlp_library
+
+            library = compiled_nlp_library(solver, key)
+            if library is not None:
+                solver = ca.nlpsol("posture_nlp", "ipopt", library, opts)
     limits = problem.robot.joint_limits
     lbx = np.tile(limits[:, 0], M)
     ubx = np.tile(limits[:, 1], M)
     p = comp.parameters.ravel()  # column-major vec of the (P, M) matrix = rows of (M, P)
-    return solver, lbx, ubx, np.concatenate(lbg), np.concatenate(ubg), p
+    return solver, lbx, ubx, lbg, ubg, p
+
+
+def _symbolic_nlp(comp, M: int, finite: np.ndarray, objective_scale: float) -> dict:
+    """The NLP as CasADi expressions: the per-point function mapped over the points."""
+    X = ca.MX.sym("Q", 6, M)
+    Pm = ca.MX.sym("P", comp.parameters.shape[1], M)
+    mapped = comp.point_nlp.map(M, "serial") if M > 1 else comp.point_nlp
+    f_row, G = mapped(X, Pm)
+    g_parts = [ca.vec(G)]
+    if M > 1 and finite.any():
+        D = X[:, 1:] - X[:, :-1]
+        if finite.all():
+            g_parts.append(ca.vec(D))
+        else:
+            g_parts.append(ca.vertcat(*[D[j, k] for k in range(M - 1) for j in range(6) if finite[k, j]]))
+    return {"x": ca.vec(X), "p": ca.vec(Pm), "f": objective_scale * ca.sum2(f_row),
+            "g": ca.vertcat(*g_parts)}
+
+
+def _constraint_bounds(problem, comp, M: int, finite: np.ndarray):
+    """Bounds of the per-point rows, then of the smoothness rows in the same order as the NLP."""
+    lbg = [np.tile(comp.g_lower, M)]
+    ubg = [np.tile(comp.g_upper, M)]
+    if M > 1 and finite.any():
+        step = problem.max_joint_step
+        lbg.append(-step[finite])  # row-major (segment, joint): the order of vec(D) / the rows
+        ubg.append(step[finite])
+    return np.concatenate(lbg), np.concatenate(ubg)
 
 
 def _run(solver, x0, lbx, ubx, lbg, ubg, p):
