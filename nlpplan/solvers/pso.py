@@ -77,7 +77,9 @@ def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: fl
     if not np.isfinite(p_val[g]):
         raise InfeasibleError("pso found no feasible posture at any sampled angle: the dwell point "
                               "is unreachable under the constraints")
+    # nfev counts objective evaluations of postures (every IK branch of every particle), the
+    # same unit as the grid's and the DP's node counts and IPOPT's evaluations.
     return finish(problem, "pso", p_q[g][None, :], status="feasible",
                   message=f"PSO best after {iterations} iterations of {particles} particles",
-                  nit=iterations, nfev=nfev, timings={"build": 0.0, "solve": t1 - t0},
-                  options=options, extra={"ik_nodes_evaluated": nodes})
+                  nit=iterations, nfev=nodes, timings={"build": 0.0, "solve": t1 - t0},
+                  options=options, extra={"particle_evaluations": nfev})
