@@ -232,16 +232,15 @@ def _solve_dwell(problem, options):
         if len(picked) >= options["starts"]:
             break
     t1 = time.perf_counter()
-    solver, lbx, ubx, lbg, ubg, p = build_nlp(problem, 1, max_iter=options["max_iter"], tol=options["tol"],
-                                              objective_scale=options["objective_scale"],
-                                              log_file=options["log_file"], mu_init=options["mu_init"],
-                                              hessian=options["hessian"],
-                                              linear_solver=options["linear_solver"],
-                                              codegen=options["codegen"])
+    comp = problem.compiled()
+    names = ("max_iter", "tol", "objective_scale", "log_file", "mu_init", "hessian", "linear_solver", "codegen")
+    key = ("dwell_nlp",) + tuple(options[n] for n in names)
+    if key not in comp._maps:  # the one-point NLP is built once per problem and options
+        comp._maps[key] = build_nlp(problem, 1, **{n: options[n] for n in names})
+    solver, lbx, ubx, lbg, ubg, p = comp._maps[key]
     t2 = time.perf_counter()
     best = None
     nit = nfev = 0
-    comp = problem.compiled()
     for _, q0 in picked:
         x, stats = _run(solver, q0, lbx, ubx, lbg, ubg, p)
         nit += int(stats.get("iter_count", 0))
