@@ -484,14 +484,11 @@ def _raster_task(root: Section, workpiece):
     sec.finish()
     if any(v is None for v in (points, normal, precession, radius, compression, force, vf)):
         return None
-    pts = points * 1e-3
-    if workpiece is not None:
-        pts = workpiece.to_base_points(pts)
-        normal = workpiece.to_base_vectors(normal)
     try:
-        return polishing_raster(pts, np.asarray(normal, float), precession=math.radians(precession),
+        return polishing_raster(points * 1e-3, np.asarray(normal, float), precession=math.radians(precession),
                                 bonnet_radius=radius * 1e-3, normal_force=force,
-                                compression=compression * 1e-3, feed_speed=vf * 1e-3)
+                                compression=compression * 1e-3, feed_speed=vf * 1e-3,
+                                workpiece=workpiece)
     except NlpplanError as exc:
         sec.error(None, str(exc))
         return None

@@ -73,6 +73,7 @@ def test_bonnet_point(tmp_path):
     ("milling_path_10000.toml", [("points = 10000", "points = 8")]),
     ("milling_positions.toml", []),
     ("milling_custom_constraint.toml", []),
+    ("bonnet_raster.toml", []),
 ])
 def test_other_shipped_problems_small_variants(tmp_path, name, replace):
     path = _small_copy(tmp_path, name, replace)
