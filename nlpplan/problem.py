@@ -265,33 +265,46 @@ class CompiledProblem:
     def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192) -> list[np.ndarray]:
         """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
 
-        Returns one (N, n_i) array per output. Chunks of fixed size keep the mapped functions few.
+        Returns one (N, n_i) array per output. The mapped function runs on fixed-size chunks
+        through CasADi's zero-copy buffers (a row-major (W, n) array is the column-major (n, W)
+        matrix CasADi expects), so no per-element conversion happens in Python.
         """
-        fn = self._fast(name)
-        Q = np.ascontiguousarray(Q, dtype=float)
-        P = np.ascontiguousarray(P, dtype=float)
+        Q = np.asarray(Q, dtype=float)
+        P = np.asarray(P, dtype=float)
         n = Q.shape[0]
+        fn = self._fast(name)
         outs = [np.zeros((n, int(fn.size1_out(i)))) for i in range(fn.n_out())]
         start = 0
         while start < n:
             size = min(chunk, n - start)
             width = chunk if size == chunk else _next_power_of_two(size)
-            key = (name, width)
-            if key not in self._maps:
-                self._maps[key] = fn.map(width, "serial")
-            q_block = np.zeros((width, JOINT_COUNT))
-            p_block = np.zeros((width, PARAM_SIZE))
+            runner = self._runner(name, width)
+            q_block, p_block, results = runner["q"], runner["p"], runner["out"]
             q_block[:size] = Q[start:start + size]
             p_block[:size] = P[start:start + size]
-            # Padding rows must stay finite: copy a real row.
-            q_block[size:] = Q[start]
+            q_block[size:] = Q[start]  # padding rows must stay finite: copy a real row
             p_block[size:] = P[start]
-            res = self._maps[key](q_block.T, p_block.T)
-            res = res if isinstance(res, (list, tuple)) else [res]
-            for i, r in enumerate(res):
-                outs[i][start:start + size] = np.array(r).T[:size]
+            runner["eval"]()
+            for i, r in enumerate(results):
+                outs[i][start:start + size] = r[:size]
             start += size
         return outs
+
+    def _runner(self, name: str, width: int) -> dict:
+        """A mapped function with preallocated, bound input/output arrays (cached per width)."""
+        key = ("runner", name, width)
+        if key not in self._maps:
+            mapped = self._fast(name).map(width, "serial")
+            q = np.zeros((width, JOINT_COUNT))
+            p = np.zeros((width, PARAM_SIZE))
+            out = [np.zeros((width, int(mapped.size1_out(i)))) for i in range(mapped.n_out())]
+            buf, f_eval = mapped.buffer()
+            buf.set_arg(0, memoryview(q))
+            buf.set_arg(1, memoryview(p))
+            for i, o in enumerate(out):
+                buf.set_res(i, memoryview(o))
+            self._maps[key] = {"q": q, "p": p, "out": out, "eval": f_eval, "buffer": buf}
+        return self._maps[key]
 
 
 def _next_power_of_two(n: int) -> int:

@@ -62,6 +62,8 @@ def best_successor(QA, QB, V_next, step):
         best[:] = V_next[j]
         arg[:] = j
         return best, arg
+    if _mostly_feasible(QA, QB, step):
+        return _sweep_successor(QA, QB, V_next, step)
     i, j = feasible_pairs(QA, QB, step)
     if i.size == 0:
         return best, arg
@@ -73,6 +75,46 @@ def best_successor(QA, QB, V_next, step):
     sel = order[first]
     best[i[sel]] = vals[sel]
     arg[i[sel]] = j[sel]
+    return best, arg
+
+
+def _mostly_feasible(QA, QB, step, sample: int = 64, threshold: float = 0.05) -> bool:
+    """Whether a loose bound admits a large share of all pairs (estimated on a fixed sample)."""
+    if len(QA) * len(QB) < 4096:
+        return False
+    idx = np.linspace(0, len(QA) - 1, min(sample, len(QA))).astype(int)
+    finite = np.isfinite(step)
+    ok = np.all(np.abs(QB[None, :, finite] - QA[idx][:, None, finite]) <= step[finite] + 1e-12, axis=2)
+    return float(ok.mean()) > threshold
+
+
+def _sweep_successor(QA, QB, V_next, step, block: int = 64):
+    """Exact best successors when most pairs are feasible: scan B in (V, index) order.
+
+    Each node of A takes the first feasible node of B in ascending ``V_next`` (ties: smaller
+    index), the same answer as the pair search, in O(|A| · blocks) time and O(|A| · block) memory.
+    """
+    n = len(QA)
+    best = np.full(n, np.inf)
+    arg = np.full(n, -1, dtype=np.int64)
+    finite = np.isfinite(step)
+    order = np.lexsort((np.arange(len(QB)), V_next))
+    order = order[np.isfinite(V_next[order])]
+    pending = np.arange(n)
+    A = QA[:, finite]
+    bound = step[finite] + 1e-12
+    for start in range(0, order.size, block):
+        if pending.size == 0:
+            break
+        cand = order[start:start + block]
+        ok = np.all(np.abs(QB[cand][None, :, finite] - A[pending][:, None, :]) <= bound, axis=2)
+        hit = ok.any(axis=1)
+        if hit.any():
+            first = np.argmax(ok[hit], axis=1)
+            rows = pending[hit]
+            arg[rows] = cand[first]
+            best[rows] = V_next[cand[first]]
+            pending = pending[~hit]
     return best, arg
 
 
