@@ -207,7 +207,9 @@ def _reuse_dp(problem, runs) -> bool:
     warm, step, knots = _ipopt_warm_step(problem)
     dp_opts = dp.options
     return (warm == "dp" and knots == 1 and dp_opts.get("knot_every", 1) == 1
-            and float(dp_opts.get("gamma_step_deg", 1.0)) == step)
+            and float(dp_opts.get("gamma_step_deg", 1.0)) == step
+            and float(dp_opts.get("angle_min_deg", -180.0)) == -180.0
+            and float(dp_opts.get("angle_max_deg", 180.0)) == 180.0)  # IPOPT's own DP: full range
 
 
 def _same_grid(problem, runs) -> bool:

@@ -53,7 +53,7 @@ def compiled(fn: ca.Function) -> ca.Function:
     """A compiled twin of ``fn`` with the same inputs/outputs, or ``fn`` itself as fallback."""
     cc = compiler()
     if cc is None:
-        if os.environ.get("NLPPLAN_JIT", "1").strip() not in ("0",):
+        if os.environ.get("NLPPLAN_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
             _say_once("no C compiler found: nlpplan evaluates its functions in CasADi's virtual "
                       "machine (correct, but several times slower); install gcc or set CC")
         return fn

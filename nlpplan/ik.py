@@ -3,8 +3,10 @@
 The closed form covers the industrial pattern both built-in robots share (SPEC §1):
 alpha = (0, -90, 0, -90, +90, -90) deg, a_0 = a_4 = a_5 = 0, d_2 = d_3 = d_5 = 0. It returns up to
 eight branches (shoulder front/back x elbow up/down x wrist flip), vectorised over many targets,
-and then every ±2π twin of joints whose range spans 360° or more. Every candidate is verified
-with the CasADi forward kinematics (the single source of truth) before it is returned.
+and then every ±2π twin of joints whose range spans 360° or more. :func:`inverse_kinematics`
+verifies every answer with the CasADi forward kinematics (the single source of truth); the
+batched node generator of the planners (``ladder.ik_nodes``) does not, and relies on the final
+numeric re-check of every solution instead (branch errors measured ≤ 2e-14).
 """
 
 from __future__ import annotations

@@ -186,6 +186,12 @@ def _evaluate(function: ca.Function, q, *vectors) -> np.ndarray:
     return out[0] if single else out
 
 
+def _check_at(at: str) -> str:
+    if at not in ("tcp", "flange"):
+        raise ModelError(f"at: expected 'tcp' or 'flange', got {at!r}")
+    return at
+
+
 def _unit(v, name: str) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -196,6 +202,7 @@ def _unit(v, name: str) -> np.ndarray:
 
 def normal_stiffness(robot, q, n, variant: str = "k_n", at: str = "tcp"):
     """Stiffness along the unit normal ``n`` (N/m) at configuration(s) ``q``."""
+    _check_at(at)
     if variant not in NORMAL_STIFFNESS_VARIANTS:
         raise ModelError(f"normal stiffness variant: expected one of {NORMAL_STIFFNESS_VARIANTS}, "
                          f"got {variant!r}")
@@ -212,6 +219,7 @@ def normal_stiffness(robot, q, n, variant: str = "k_n", at: str = "tcp"):
 
 def directional_compliance(robot, q, e, at: str = "tcp"):
     """Displacement-ellipsoid radius ``oeo(e)`` along unit ``e`` (m/N)."""
+    _check_at(at)
 
     def build():
         pose = _pose_symbols(robot)
@@ -225,6 +233,7 @@ def directional_compliance(robot, q, e, at: str = "tcp"):
 
 def deflection(robot, q, force, at: str = "tcp"):
     """Predicted translational deflection ``c_fd F`` (m), (3,) or (N, 3)."""
+    _check_at(at)
 
     def build():
         pose = _pose_symbols(robot)
@@ -239,6 +248,7 @@ def deflection(robot, q, force, at: str = "tcp"):
 def comprehensive_compliance(robot, q, axial, normal, force_axial, force_normal,
                              weights=(1.0, 1.0), at: str = "tcp"):
     """Seed 001's ``C_sf`` (m) for given directions and signed force components."""
+    _check_at(at)
 
     def build():
         pose = _pose_symbols(robot)
@@ -254,7 +264,7 @@ def comprehensive_compliance(robot, q, axial, normal, force_axial, force_normal,
 
 
 def joint_limit_index(robot, q):
-    """``L_a`` (dimensionless, ≥ 1, 1 at mid-range; inf at a limit)."""
+    """``L_a`` (dimensionless, ≥ 1, 1 at mid-range; ≈1e18 at a limit, never inf)."""
 
     def build():
         q_sym = ca.SX.sym("q", JOINT_COUNT)
@@ -267,6 +277,7 @@ def joint_limit_index(robot, q):
 
 def singularity_index(robot, q, L: float = 1.0, at: str = "tcp"):
     """``L_b ∈ [0, 1]`` (1/normalised Frobenius condition number of the Jacobian at ``at``)."""
+    _check_at(at)
 
     def build():
         pose = _pose_symbols(robot)

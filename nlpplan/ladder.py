@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import progress
+from .errors import ModelError
 from .ik import closed_form_branches, flange_targets, has_closed_form
 
 TWO_PI = 2.0 * np.pi
@@ -142,6 +143,8 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
 def angle_grid(step: float, lower: float = -np.pi, upper: float = np.pi) -> np.ndarray:
     """Grid over [lower, upper) with spacing ``step`` (rad), aligned on multiples of the step."""
     if not step > 0:
-        raise ValueError(f"angle step must be > 0 rad, got {step}")
-    n = int(round((upper - lower) / step))
+        raise ModelError(f"angle step must be > 0 rad, got {step}")
+    if not upper > lower:
+        raise ModelError(f"angle range needs lower < upper, got [{lower}, {upper}] rad")
+    n = max(1, int(round((upper - lower) / step)))
     return lower + step * np.arange(n)

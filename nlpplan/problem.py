@@ -179,9 +179,16 @@ class CompiledProblem:
         fc = d["force_components"]
         La = ix.joint_limit_index_expr(q, robot.joint_limits)
         Lb = ix.singularity_index_expr(J, problem.constraints.characteristic_length)
-        oeo_a = ix.directional_compliance_expr(c_fd, d["axis"])
-        oeo_s = ix.directional_compliance_expr(c_fd, d["side"])
-        oeo_f = ix.directional_compliance_expr(c_fd, d["ref"])
+        if problem.task.kind == "milling":
+            axis_dir, side_dir, ref_dir = d["axis"], d["side"], d["ref"]
+        else:
+            # Polishing: α turns the bonnet axis itself, so project on the frame the posture
+            # realises (bonnet axis, spin reference, their cross product), not on α = 0.
+            axis_dir, ref_dir = tool_axis, tool_ref
+            side_dir = ca.cross(tool_axis, tool_ref)
+        oeo_a = ix.directional_compliance_expr(c_fd, axis_dir)
+        oeo_s = ix.directional_compliance_expr(c_fd, side_dir)
+        oeo_f = ix.directional_compliance_expr(c_fd, ref_dir)
         obj = problem.objective
         csf = (obj.weight_axial * oeo_a * ca.fabs(fc[2]) + obj.weight_normal * oeo_s * ca.fabs(fc[1])
                + obj.weight_feed * oeo_f * ca.fabs(fc[0]))
@@ -244,7 +251,7 @@ class CompiledProblem:
         self.point_screen = ca.Function("point_screen", [q, p], [f, ca.vertcat(*h)], ["q", "p"], ["f", "h"])
         position_error = ca.norm_2(position - d["target"])
         report = ca.vertcat(f, csf, 1.0 / normal_c, oeo_a, oeo_s, oeo_f, La, Lb, delta,
-                            ca.dot(delta, d["axis"]), ca.dot(delta, d["side"]), ca.dot(delta, d["ref"]),
+                            ca.dot(delta, axis_dir), ca.dot(delta, side_dir), ca.dot(delta, ref_dir),
                             delta_norm, position_error, axis_error)
         self.point_report = ca.Function("point_report", [q, p], [report], ["q", "p"], ["r"])
         self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
@@ -346,6 +353,9 @@ class Problem:
             raise ModelError("the robot needs a tool (robot.with_tool(...)): the TCP and cutter axis")
         if self.spin not in ("fixed", "free"):
             raise ModelError(f"spin: expected 'fixed' or 'free', got {self.spin!r}")
+        if self.task.kind == "polishing" and self.objective.index == "csf":
+            raise ModelError("objective 'csf' needs milling force components; a polishing task "
+                             "minimises 'normal_compliance' (or 'deflection')")
         if self.spin == "free" and (self.task.kind != "polishing" or self.task.n_points != 1):
             raise ModelError("spin = 'free' is only available for a single dwell point")
         object.__setattr__(self, "custom_constraints", tuple(self.custom_constraints))
@@ -411,8 +421,9 @@ class Problem:
             if key in task.data:
                 fc[:, i] = task.data[key]
         rho = self.precession if self.precession is not None else np.zeros(m)
+        index = task.data["point_index"] if "point_index" in task.data else np.arange(m, dtype=float)
         return np.column_stack([task.positions, task.axes, task.refs, task.sides, task.normals,
-                                task.forces, fc, rho, np.arange(m, dtype=float)])
+                                task.forces, fc, rho, index])
 
     def target_frames(self, point_indices, angles, spin=0.0) -> np.ndarray:
         """Base←TCP targets (len(points), G, 4, 4) for redundant angles ``angles`` rad.
@@ -457,7 +468,7 @@ class Problem:
                 dwell = self.task.dwell_points[k]
                 zero = dwell.alpha_zero
                 out[k] = math.atan2(axis @ np.cross(dwell.normal, zero), axis @ zero)
-        return out
+        return np.where(out <= -math.pi, math.pi, out)  # (-pi, pi], as frames.gamma_of
 
     def redundancy_warning(self) -> str | None:
         """A message when a rotation about the tool axis cannot change the objective (SPEC §5)."""

@@ -170,7 +170,7 @@ def _workpiece(root: Section):
 
 def _objective(root: Section, kind):
     sec = root.section("objective", required=False)
-    default = "csf" if kind == "milling_path" else "normal_compliance"
+    default = "csf" if kind in ("milling_path", "milling_positions") else "normal_compliance"
     if sec is None:
         return Objective(default)
     index = sec.string("index", required=False, default=default, choices=["csf", "normal_compliance", "deflection"])
@@ -327,7 +327,7 @@ def _check_option(sub: Section, key: str, value, default):
     return value
 
 
-def _force_components(root: Section, sec: Section | None = None):
+def _force_components(root: Section, sec: Section | None = None, *, want_model: bool = False):
     from .process.milling import MillingCoefficients, average_forces
 
     sec = root.section("milling") if sec is None else sec
@@ -367,17 +367,27 @@ def _force_components(root: Section, sec: Section | None = None):
     except NlpplanError as exc:
         sec.error(None, str(exc))
         return None, None
+    if want_model:
+        def forces_at(point, coeff=coeff, teeth=teeth, diameter=diameter * 1e-3, rpm=rpm, mode=mode,
+                      ae=ae * 1e-3, ap=ap * 1e-3, vf=vf * 1e-3):
+            """Forces at a CL point from its own ae, ap and feed (the [milling] values where absent)."""
+            return average_forces(coeff.as_dict(), teeth, diameter, rpm,
+                                  point.ae if point.ae is not None and point.ae > 0 else ae,
+                                  point.ap if point.ap is not None and point.ap > 0 else ap,
+                                  point.feed_speed if point.feed_speed else vf, mode=mode)
+        return forces_at, vf * 1e-3
     return F, vf * 1e-3
 
 
 def _milling_task(root: Section, path: Path, workpiece):
     from .tasks import linear_path, milling_task
 
-    F, vf = _force_components(root)
     sec = root.section("path")
+    uses_csv = sec is not None and sec.has("csv")
+    F, vf = _force_components(root, want_model=uses_csv)
     if sec is None:
         return None
-    if sec.has("csv"):
+    if uses_csv:
         from .tasks import milling_task_from_cl, read_cl_csv
 
         file = sec.string("csv")
@@ -461,11 +471,9 @@ def _dwell_task(root: Section, workpiece):
     sec.finish()
     if any(v is None for v in (point, normal, precession, radius, compression, force, spin)):
         return None, "fixed"
-    if workpiece is not None:
-        point = workpiece.to_base_points(point * 1e-3) * 1e3
-        normal = workpiece.to_base_vectors(normal)
-    try:
-        dwell = DwellPoint.from_mm_deg(point, normal, precession, radius, force, compression_mm=compression)
+    try:  # point and normal in the workpiece frame; its +Y is the azimuth zero (SPEC §4)
+        dwell = DwellPoint.from_mm_deg(point, normal, precession, radius, force, compression_mm=compression,
+                                       workpiece=workpiece)
         return dwell_task([dwell]), spin
     except NlpplanError as exc:
         sec.error(None, str(exc))

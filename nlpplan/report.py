@@ -515,6 +515,13 @@ def _load(directory: Path):
     frames = {}
     for method, name in summary["files"].get("csv", {}).items():
         frames[method] = _read_csv(directory / name, pd)
+        wanted = summary.get("csv_columns")
+        if isinstance(wanted, dict):
+            missing = [c for c in wanted if c not in frames[method].columns]
+            if missing:
+                raise ConfigError(f"missing column(s) {', '.join(missing)} (written by another nlpplan "
+                                  "version or edited by hand); solve again to rewrite it",
+                                  source=str(directory / name))
     sweep = None
     if summary["files"].get("sweep"):
         sweep = _read_csv(directory / summary["files"]["sweep"], pd)

@@ -33,7 +33,10 @@ def check(problem, Q: np.ndarray) -> tuple[dict, bool, float, pd.DataFrame]:
         col = g[:, j]
         v = float(np.max(np.maximum(0.0, np.maximum(lo - col, col - hi))))
         violations[name] = v
-        scale = max(1.0, abs(lo) if np.isfinite(lo) else 0.0, abs(hi) if np.isfinite(hi) else 0.0)
+        # Relative to the constraint's own magnitude (bounds and values), so that a bound in
+        # metres or m/N is checked as strictly as a dimensionless one.
+        scale = max(abs(lo) if np.isfinite(lo) else 0.0, abs(hi) if np.isfinite(hi) else 0.0,
+                    float(np.max(np.abs(col))) if col.size else 0.0, 1e-300)
         feasible &= v <= TOLERANCES["index"] * scale
     if problem.spin == "fixed" and problem.task.kind == "polishing":
         spin_j = comp.g_names.index("spin_reference")

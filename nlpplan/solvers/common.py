@@ -46,7 +46,9 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
 
 def describe_point(problem, k: int) -> str:
     p = problem.points[k] * 1e3
-    return f"point {k} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) mm"
+    data = problem.task.data
+    index = int(data["point_index"][k]) if "point_index" in data else k
+    return f"point {index} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) mm"
 
 
 def unreachable_message(problem, ladder, k: int) -> str:

@@ -259,9 +259,11 @@ def decimated(problem, every: int):
     idx = knot_indices(task.n_points, every)
     t = np.concatenate([[0.0], np.cumsum(task.segment_times)])
     seg = np.diff(t[idx])
+    data = {k: v[idx] for k, v in task.data.items()}
+    data["point_index"] = (task.data["point_index"][idx] if "point_index" in task.data
+                           else idx.astype(float))  # custom terms and messages see the real k
     sub = TaskPoints(task.positions[idx], task.axes[idx], task.refs[idx], task.forces[idx],
-                     task.normals[idx], seg, task.kind,
-                     {k: v[idx] for k, v in task.data.items()},
+                     task.normals[idx], seg, task.kind, data,
                      tuple(task.dwell_points[i] for i in idx) if task.dwell_points else ())
     return replace(problem, task=sub, name=f"{problem.name}[every {every}]")
 

@@ -22,9 +22,10 @@ import numpy as np
 
 from ..errors import ModelError
 from ..ladder import angle_grid, build_ladder, ik_nodes
+from ..verify import check
 from .common import finish, raise_if_unreachable
 
-_STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "optimal",
+_STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible",
            "Maximum_Iterations_Exceeded": "max_iterations", "Maximum_CpuTime_Exceeded": "max_iterations",
            "Infeasible_Problem_Detected": "infeasible"}
 
@@ -123,6 +124,8 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
     to start from; its time is then reported as this run's ``warm_start`` time.
     """
+    if warm_start == "given" and initial_q is None and warm_solution is None:
+        raise ModelError("ipopt warm_start='given' needs initial_q (M x 6 joint angles, rad) or warm_solution")
     if warm_start not in ("dp", "greedy", "given"):
         raise ModelError(f"ipopt warm_start: expected 'dp', 'greedy' or 'given', got {warm_start!r}")
     if hessian not in ("exact", "limited-memory"):
@@ -248,7 +251,8 @@ def _solve_dwell(problem, options):
         q = np.clip(x, problem.robot.joint_limits[:, 0], problem.robot.joint_limits[:, 1])
         f = float(comp.point_nlp(q, comp.parameters[0])[0])
         status = _status(stats)
-        if status == "optimal" and (best is None or f < best[0]):
+        passes = status in ("optimal", "feasible") and check(problem, q[None, :])[1]
+        if passes and (best is None or f < best[0]):
             best = (f, q, stats)
         elif best is None and status != "optimal":
             last_fail = (f, q, stats)
@@ -260,6 +264,6 @@ def _solve_dwell(problem, options):
                       message=f"IPOPT failed from all {len(picked)} starts: {stats.get('return_status')}",
                       nit=nit, nfev=nfev + evaluations, timings=timings, options=options)
     _, q, stats = best
-    return finish(problem, "ipopt", q[None, :], status="optimal",
+    return finish(problem, "ipopt", q[None, :], status=_status(stats),
                   message=f"IPOPT: best of {len(picked)} starts from a {options['coarse_step_deg']:g}° grid",
                   nit=nit, nfev=nfev + evaluations, timings=timings, options=options)
