@@ -472,9 +472,16 @@ class Problem:
 
     def redundancy_warning(self) -> str | None:
         """A message when a rotation about the tool axis cannot change the objective (SPEC §5)."""
-        if self.task.kind != "milling":
-            return None
         if self.custom_objectives:
+            return None
+        if self.task.kind != "milling":
+            if self.spin != "free":
+                return None  # α tilts the bonnet axis itself: always a real redundancy
+            effect = ix.redundancy_effect(self.robot, samples=6, seed=self.seed)
+            if not np.isnan(effect) and effect < 1e-9:
+                return ("spin = 'free' cannot change the objective: the bonnet axis is the joint-6 "
+                        "axis and the TCP lies on it (SPEC §5), so the spin only moves q6; use "
+                        "spin = 'fixed' (same optimum, a 1-D search)")
             return None
         effect = ix.redundancy_effect(self.robot, samples=6, seed=self.seed)
         if not np.isnan(effect) and effect < 1e-9:

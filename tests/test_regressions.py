@@ -117,3 +117,10 @@ def test_knot_dp_names_real_point_indices():
     p = load_problem(PROBLEMS / "milling_path_1000.toml")
     sub = decimated(p, 100)
     assert sub.compiled().parameters[3, -1] == 300.0
+
+
+def test_free_spin_on_a_coaxial_bonnet_warns(tmp_path):
+    path = _variant(tmp_path, "bonnet_point.toml", [('spin = "fixed"', 'spin = "free"')])
+    p = load_problem(path)
+    assert "spin = 'free' cannot change the objective" in p.redundancy_warning()
+    assert load_problem(PROBLEMS / "bonnet_point.toml").redundancy_warning() is None
