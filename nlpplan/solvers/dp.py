@@ -22,8 +22,13 @@ from ..ladder import angle_grid, build_ladder
 from .common import describe_point, finish, raise_if_unreachable
 
 
-def feasible_pairs(QA: np.ndarray, QB: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All (i, j) with ``|QB[j] − QA[i]| <= step`` elementwise (inf entries: unbounded joints)."""
+def feasible_pairs(QA: np.ndarray, QB: np.ndarray, step: np.ndarray,
+                   trees: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) with ``|QB[j] − QA[i]| <= step`` elementwise (inf entries: unbounded joints).
+
+    ``trees`` (optional) caches the k-d trees by (layer, binding joints, scale): along a path with
+    equal segments the tree of one layer serves two consecutive segments.
+    """
     finite = _binding_joints(QA, QB, step)
     if not finite.any():
         i, j = np.meshgrid(np.arange(len(QA)), np.arange(len(QB)), indexing="ij")
@@ -31,15 +36,23 @@ def feasible_pairs(QA: np.ndarray, QB: np.ndarray, step: np.ndarray) -> tuple[np
     scale = step[finite]
     if np.any(scale <= 0):
         raise InfeasibleError("a smoothness bound of 0 rad leaves no feasible transition")
-    A = QA[:, finite] / scale
-    B = QB[:, finite] / scale
-    tree_a, tree_b = cKDTree(A), cKDTree(B)
+    tree_a = _tree(QA, finite, scale, trees)
+    tree_b = _tree(QB, finite, scale, trees)
     pairs = tree_a.sparse_distance_matrix(tree_b, 1.0 + 1e-9, p=np.inf, output_type="ndarray")
     i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     exact = np.all(np.abs(QB[j][:, finite] - QA[i][:, finite]) <= scale + 1e-12, axis=1)
     i, j = i[exact], j[exact]
     order = np.lexsort((j, i))  # deterministic order, independent of the tree's traversal
     return i[order], j[order]
+
+
+def _tree(Q: np.ndarray, finite: np.ndarray, scale: np.ndarray, trees: dict | None) -> cKDTree:
+    if trees is None:
+        return cKDTree(Q[:, finite] / scale)
+    key = (id(Q), finite.tobytes(), scale.tobytes())
+    if key not in trees:
+        trees[key] = cKDTree(Q[:, finite] / scale)
+    return trees[key]
 
 
 def _binding_joints(QA, QB, step) -> np.ndarray:
@@ -50,7 +63,7 @@ def _binding_joints(QA, QB, step) -> np.ndarray:
     return np.isfinite(step) & (step < spread)
 
 
-def best_successor(QA, QB, V_next, step):
+def best_successor(QA, QB, V_next, step, trees: dict | None = None):
     """For each node of A: the smallest ``V_next`` over feasible successors and its index."""
     n = len(QA)
     best = np.full(n, np.inf)
@@ -64,7 +77,7 @@ def best_successor(QA, QB, V_next, step):
         return best, arg
     if _mostly_feasible(QA, QB, step):
         return _sweep_successor(QA, QB, V_next, step)
-    i, j = feasible_pairs(QA, QB, step)
+    i, j = feasible_pairs(QA, QB, step, trees)
     if i.size == 0:
         return best, arg
     vals = V_next[j]
@@ -78,7 +91,7 @@ def best_successor(QA, QB, V_next, step):
     return best, arg
 
 
-def _mostly_feasible(QA, QB, step, sample: int = 64, threshold: float = 0.05) -> bool:
+def _mostly_feasible(QA, QB, step, sample: int = 16, threshold: float = 0.05) -> bool:
     """Whether a loose bound admits a large share of all pairs (estimated on a fixed sample)."""
     if len(QA) * len(QB) < 4096:
         return False
@@ -126,10 +139,14 @@ def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
     V = [None] * M
     successor = [None] * M
     V[M - 1] = layers[M - 1].cost.copy()
+    trees: dict = {}
     for k in range(M - 2, -1, -1):
         if k % 64 == 0:
             progress.update("DP backward recursion", M - 2 - k, M - 1)
-        best, arg = best_successor(layers[k].q, layers[k + 1].q, V[k + 1], steps[k])
+        keep = id(layers[k + 1].q)  # the only tree the next segment (as its "B") can reuse
+        for key in [key for key in trees if key[0] != keep]:
+            del trees[key]
+        best, arg = best_successor(layers[k].q, layers[k + 1].q, V[k + 1], steps[k], trees)
         V[k] = layers[k].cost + best
         successor[k] = arg
     if layers[0].size == 0 or not np.isfinite(V[0]).any():
