@@ -1,0 +1,53 @@
+"""Generated C code: same numbers as CasADi's VM, cached by source, clean fallback without a compiler."""
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nlpplan
+from nlpplan import codegen
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+
+def _inputs(problem, n=50):
+    comp = problem.compiled()
+    Q = problem.robot.random_configurations(n, seed=9, margin=0.1)
+    return comp, Q, np.repeat(comp.parameters[:1], n, axis=0)
+
+
+def test_compiled_and_vm_agree_and_the_cache_is_reused(tmp_path, monkeypatch):
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler on this machine")
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path))
+    p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    comp, Q, P = _inputs(p)
+    fast = codegen.compiled(comp.point_report)
+    assert fast.class_name() == "External"
+    libs = list(tmp_path.glob("point_report_*.so"))
+    assert len(libs) == 1
+    mtime = libs[0].stat().st_mtime_ns
+    again = codegen.compiled(comp.point_report)  # same source: loaded, not rebuilt
+    assert again is fast and libs[0].stat().st_mtime_ns == mtime
+    vm = np.array(comp.point_report.map(len(Q))(Q.T, P.T))
+    c = np.array(fast.map(len(Q))(Q.T, P.T))
+    np.testing.assert_allclose(c, vm, rtol=1e-12, atol=1e-300)
+
+
+def test_without_a_compiler_nlpplan_falls_back_and_says_so_once(monkeypatch):
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    monkeypatch.setattr(codegen, "_warned", False)
+    p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    comp, Q, P = _inputs(p)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        a = codegen.compiled(comp.point_screen)
+        b = codegen.compiled(comp.point_report)
+    assert a is comp.point_screen and b is comp.point_report
+    messages = [str(w.message) for w in caught if "no C compiler" in str(w.message)]
+    assert len(messages) == 1
+    # the planners still work on the VM
+    sol = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "dp", gamma_step_deg=10.0)
+    assert sol.success
