@@ -168,6 +168,14 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         total = run.timings.get("total", 0.0)
         click.echo(f"{name:8s}  {run.fun * scale:18.6f}  {total:9.3f}  {run.status}")
     click.echo(f"results: {out}/")
+    primary = methods[0]
+    primary_run = runs.get(primary)
+    if isinstance(primary_run, dict) or (primary_run is not None and not primary_run.success):
+        valid = [(r.fun, n) for n, r in runs.items() if not isinstance(r, dict) and r.success]
+        if valid:
+            fun, name = min(valid)
+            click.echo(f"note: {primary} did not succeed; the best checked answer is {name}'s "
+                       f"({fun * scale:.6f} {unit}, {out}/{name}.csv)")
     sys.exit(EXIT_FAILED if any_failed else EXIT_OK)
 
 

@@ -151,3 +151,13 @@ def test_same_inputs_give_byte_identical_csvs(tmp_path):
         assert _solve([PROBLEMS / "bonnet_point.toml", "--out", out, "--quiet"]).exit_code == 0
     for method in ("ipopt", "pso", "grid"):
         assert (tmp_path / "c" / f"{method}.csv").read_bytes() == (tmp_path / "d" / f"{method}.csv").read_bytes()
+
+
+def test_failed_ipopt_points_to_the_best_checked_answer(tmp_path):
+    path = _small_copy(tmp_path, "milling_path.toml", [("[methods.ipopt]\ngamma_step_deg = 1.0",
+                                                         "[methods.ipopt]\ngamma_step_deg = 1.0\nmax_iter = 1\nmu_init = 0.1")])
+    result = _solve([path, "--out", tmp_path / "out"])
+    assert result.exit_code == 1, result.output
+    assert "max_iterations" in result.output
+    assert "note: ipopt did not succeed; the best checked answer is" in result.output
+    assert (tmp_path / "out" / "dp.csv").exists()
