@@ -22,6 +22,7 @@ def test_compiled_and_vm_agree_and_the_cache_is_reused(tmp_path, monkeypatch):
     if codegen.compiler() is None:
         pytest.skip("no C compiler on this machine")
     monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(codegen, "_loaded", {})  # forget libraries loaded earlier in this process
     p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     comp, Q, P = _inputs(p)
     fast = codegen.compiled(comp.point_report)
