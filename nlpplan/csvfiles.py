@@ -67,3 +67,27 @@ def csv_text(header, rows, comments=()) -> str:
     writer.writerow(header)
     writer.writerows(rows)
     return buffer.getvalue()
+
+
+def data_rows(lines, source: str, parse_header):
+    """The header and the data rows of CSV text lines, skipping blank and ``#`` lines.
+
+    ``parse_header(fields, source, line)`` validates the first row and returns the column
+    names. Returns ``(header, [(line_number, stripped_fields), ...])``; ``header`` is None when
+    there is no row at all. A row with the wrong number of fields is a ConfigError naming its line.
+    """
+    header = None
+    rows = []
+    for line, raw in enumerate(lines, start=1):
+        stripped = raw.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        fields = [f.strip() for f in next(csv.reader([raw]))]
+        if header is None:
+            header = parse_header(fields, source, line)
+            continue
+        if len(fields) != len(header):
+            raise ConfigError(f"expected {len(header)} fields ({', '.join(header)}), got "
+                              f"{len(fields)}", source=source, key=f"line {line}")
+        rows.append((line, fields))
+    return header, rows

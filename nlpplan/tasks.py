@@ -25,7 +25,6 @@ Files (CL CSV) are in mm with the unit in the column name; everything in memory 
 
 from __future__ import annotations
 
-import csv
 import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +32,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .csvfiles import atomic_write_text, is_number, parse_number
+from .csvfiles import atomic_write_text, data_rows, is_number, parse_number
 from .errors import ConfigError, ModelError
 from .frames import (
     MIN_FEED_ANGLE,
@@ -681,20 +680,7 @@ def _read_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
         text = Path(path).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read CL file: {exc}", source=source) from exc
-    header = None
-    rows = []
-    for line, raw in enumerate(text.splitlines(), start=1):
-        stripped = raw.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        fields = [f.strip() for f in next(csv.reader([raw]))]
-        if header is None:
-            header = _parse_header(fields, source, line)
-            continue
-        if len(fields) != len(header):
-            raise ConfigError(f"expected {len(header)} fields ({', '.join(header)}), got "
-                              f"{len(fields)}", source=source, key=f"line {line}")
-        rows.append((line, fields))
+    header, rows = data_rows(text.splitlines(), source, _parse_header)
     if header is None:
         raise ConfigError(f"empty CL file: expected a header row ({', '.join(_REQUIRED)}, ...)",
                           source=source)

@@ -16,7 +16,6 @@ normal / axial, before identifying.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from .. import units
-from ..csvfiles import atomic_write_text, csv_text, is_number, parse_number
+from ..csvfiles import atomic_write_text, csv_text, data_rows, is_number, parse_number
 from ..errors import ConfigError, ModelError
 from .milling import (COEFFICIENT_NAMES, MODES, Cutter, MillingCoefficients,
                       average_force_matrix)
@@ -290,18 +289,9 @@ def read_force_csv(path) -> tuple[ForceRecord, ...]:
     except OSError as exc:
         raise ConfigError(f"cannot read the file: {exc.strerror or exc}", source=source) \
             from None
-    header = None
+    header, rows = data_rows(text_lines, source, _check_header)
     records = []
-    for line_number, text in enumerate(text_lines, start=1):
-        if not text.strip() or text.lstrip().startswith("#"):
-            continue
-        fields = next(csv.reader([text]))
-        if header is None:
-            header = _check_header(fields, source, line_number)
-            continue
-        if len(fields) != len(header):
-            raise ConfigError(f"expected {len(header)} fields ({', '.join(header)}), "
-                              f"got {len(fields)}", source=source, key=f"line {line_number}")
+    for line_number, fields in rows:
         values = {column: _parse_number(cell.strip(), column, source, line_number)
                   for column, cell in zip(header, fields)}
         records.append(ForceRecord(

@@ -30,7 +30,6 @@ Units: SI inside (rad, N, N·m, m, N·m/rad). The CSV format (:func:`read_stiffn
 
 from __future__ import annotations
 
-import csv
 import difflib
 import math
 import os
@@ -41,7 +40,7 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from .. import units
-from ..csvfiles import atomic_write_text, csv_text, is_number, parse_number
+from ..csvfiles import atomic_write_text, csv_text, data_rows, is_number, parse_number
 from ..errors import ConfigError, ModelError
 
 __all__ = [
@@ -570,20 +569,9 @@ def read_stiffness_csv(path) -> StiffnessMeasurements:
     naming the file and line number; unknown columns get a did-you-mean.
     """
     source = os.fspath(path)
-    header = None
-    rows = []
-    for line_number, text in enumerate(_read_lines(source), start=1):
-        if not text.strip() or text.lstrip().startswith("#"):
-            continue
-        fields = next(csv.reader([text]))
-        if header is None:
-            header = _check_header(fields, source, line_number)
-            continue
-        if len(fields) != len(header):
-            raise ConfigError(f"expected {len(header)} fields ({', '.join(header)}), "
-                              f"got {len(fields)}", source=source, key=f"line {line_number}")
-        rows.append({column: parse_number(cell.strip(), column, source, line_number)
-                     for column, cell in zip(header, fields)})
+    header, numbered = data_rows(_read_lines(source), source, _check_header)
+    rows = [{column: parse_number(cell, column, source, line_number) for column, cell in zip(header, fields)}
+            for line_number, fields in numbered]
     if header is None:
         raise ConfigError(f"empty file; expected a header row {', '.join(_REQUIRED_COLUMNS)} "
                           "and data rows", source=source)
