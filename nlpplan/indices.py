@@ -192,6 +192,18 @@ def _check_at(at: str) -> str:
     return at
 
 
+def _vector_function(robot, name: str, arg: str, out: str, at: str, expr_of) -> ca.Function:
+    """The cached function ``name(q, v)`` = ``expr_of(c_fd(q), v)`` for a 3-vector ``v``."""
+
+    def build():
+        pose = _pose_symbols(robot)
+        v = ca.SX.sym(arg, 3)
+        expr = expr_of(translational_block(pose.compliance(at)), v)
+        return ca.Function(name, [pose.q, v], [expr], ["q", arg], [out])
+
+    return _cached(robot, (name, at), build)
+
+
 def _unit(v, name: str) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -207,13 +219,8 @@ def normal_stiffness(robot, q, n, variant: str = "k_n", at: str = "tcp"):
         raise ModelError(f"normal stiffness variant: expected one of {NORMAL_STIFFNESS_VARIANTS}, "
                          f"got {variant!r}")
 
-    def build():
-        pose = _pose_symbols(robot)
-        nn = ca.SX.sym("n", 3)
-        expr = normal_stiffness_expr(translational_block(pose.compliance(at)), nn, variant)
-        return ca.Function(f"normal_stiffness_{variant}", [pose.q, nn], [expr], ["q", "n"], ["k"])
-
-    f = _cached(robot, ("normal_stiffness", variant, at), build)
+    f = _vector_function(robot, f"normal_stiffness_{variant}", "n", "k", at,
+                         lambda c_fd, v: normal_stiffness_expr(c_fd, v, variant))
     return _scalar(_evaluate(f, q, _unit(n, "n")))
 
 
@@ -221,13 +228,7 @@ def directional_compliance(robot, q, e, at: str = "tcp"):
     """Displacement-ellipsoid radius ``oeo(e)`` along unit ``e`` (m/N)."""
     _check_at(at)
 
-    def build():
-        pose = _pose_symbols(robot)
-        ee = ca.SX.sym("e", 3)
-        expr = directional_compliance_expr(translational_block(pose.compliance(at)), ee)
-        return ca.Function("directional_compliance", [pose.q, ee], [expr], ["q", "e"], ["oeo"])
-
-    f = _cached(robot, ("directional_compliance", at), build)
+    f = _vector_function(robot, "directional_compliance", "e", "oeo", at, directional_compliance_expr)
     return _scalar(_evaluate(f, q, _unit(e, "e")))
 
 
@@ -235,13 +236,7 @@ def deflection(robot, q, force, at: str = "tcp"):
     """Predicted translational deflection ``c_fd F`` (m), (3,) or (N, 3)."""
     _check_at(at)
 
-    def build():
-        pose = _pose_symbols(robot)
-        F = ca.SX.sym("F", 3)
-        expr = deflection_expr(translational_block(pose.compliance(at)), F)
-        return ca.Function("deflection", [pose.q, F], [expr], ["q", "F"], ["delta"])
-
-    f = _cached(robot, ("deflection", at), build)
+    f = _vector_function(robot, "deflection", "F", "delta", at, deflection_expr)
     return _evaluate(f, q, np.asarray(force, dtype=float))
 
 

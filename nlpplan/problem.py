@@ -156,6 +156,7 @@ class CompiledProblem:
       nodes, whose task equalities hold by construction): ``h`` = [La, Lb, custom...] with
       bounds ``h_lower``/``h_upper``.
     * ``point_report(q, p) -> r``: the :data:`REPORT_COLUMNS` for reports.
+    * ``point_check(q, p) -> (r, g)``: both, for the numeric re-check.
     """
 
     def __init__(self, problem: "Problem"):
@@ -254,6 +255,8 @@ class CompiledProblem:
                             ca.dot(delta, axis_dir), ca.dot(delta, side_dir), ca.dot(delta, ref_dir),
                             delta_norm, position_error, axis_error)
         self.point_report = ca.Function("point_report", [q, p], [report], ["q", "p"], ["r"])
+        # The re-check needs the report and the constraint vector: one pass over the points.
+        self.point_check = ca.Function("point_check", [q, p], [report, g], ["q", "p"], ["r", "g"])
         self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
                                       ["q"], ["axis_ref_pos"])
         self.parameters = problem.parameter_matrix()  # (M, PARAM_SIZE)

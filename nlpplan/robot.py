@@ -331,10 +331,11 @@ def tool_from_section(section: Section) -> Tool | None:
         if matrix is not None:
             T = np.array(matrix)
             T[:3, 3] = units.mm_to_m(T[:3, 3])
-            _rotation_error(section, "matrix", T[:3, :3])
+            valid = _rotation_error(section, "matrix", T[:3, :3])
             if np.max(np.abs(T[3] - [0, 0, 0, 1])) > 1e-12:
                 section.error("matrix", f"last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-                T = None
+                valid = False
+            T = T if valid else None
     else:
         translation = section.numbers("translation_mm", 3, unit="mm")
         rpy = section.numbers("rpy_deg", 3, unit="deg", required=False, default=(0.0, 0.0, 0.0))
@@ -349,19 +350,18 @@ def tool_from_section(section: Section) -> Tool | None:
     section.finish()
     if T is None or axis is None or (series_section is not None and series is None):
         return None
-    if np.max(np.abs(T[3] - [0, 0, 0, 1])) > 1e-12:
-        return None
-    if np.max(np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3))) > 1e-6 or np.linalg.det(T[:3, :3]) < 0:
-        return None
     return Tool(T, axis, series, name)
 
 
-def _rotation_error(section: Section, key: str, R: np.ndarray) -> None:
+def _rotation_error(section: Section, key: str, R: np.ndarray) -> bool:
+    """Record an error unless ``R`` is a proper rotation; True when it is one."""
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
     det = float(np.linalg.det(R))
     if err > 1e-6 or det < 0:
         section.error(key, f"rotation part is not orthonormal with det +1 (max |R^T R - I| = {err:.2e}, "
                            f"det = {det:.4f})")
+        return False
+    return True
 
 
 def _series_from_section(section: Section) -> SeriesCompliance | None:

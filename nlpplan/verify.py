@@ -17,8 +17,8 @@ def check(problem, Q: np.ndarray) -> tuple[dict, bool, float, pd.DataFrame]:
     comp = problem.compiled()
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
     P = comp.parameters
-    f, g = comp.evaluate("point_nlp", Q, P)
-    (report,) = comp.evaluate("point_report", Q, P)
+    report, g = comp.evaluate("point_check", Q, P)
+    f = report[:, [REPORT_COLUMNS.index("objective")]]
     violations: dict[str, float] = {}
     feasible = bool(np.all(np.isfinite(f)) and np.all(np.isfinite(g)))
     position_err = float(np.max(report[:, REPORT_COLUMNS.index("position_error")]))
