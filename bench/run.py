@@ -90,6 +90,23 @@ def _sol_record(sol, wall: float) -> dict:
             "warnings": [str(w)[:200] for w in sol.warnings]}
 
 
+def _record_ipopt_runs(ipopt_mod) -> list:
+    """Wrap the library's IPOPT call so each run's own stats (time per callback) are recorded."""
+    captured = []
+    original_run = ipopt_mod._run
+
+    def recording_run(*args, **kwargs):
+        t0 = time.perf_counter()
+        x, stats = original_run(*args, **kwargs)
+        stats = dict(stats)
+        stats["t_wall_total"] = time.perf_counter() - t0
+        captured.append(stats)
+        return x, stats
+
+    ipopt_mod._run = recording_run
+    return captured
+
+
 def child_path(spec: dict) -> dict:
     import warnings
 
@@ -99,18 +116,7 @@ def child_path(spec: dict) -> dict:
     import nlpplan.solvers.ipopt as ipopt_mod
 
     import_s = time.perf_counter() - t
-    captured = []
-    original_run = ipopt_mod._run
-
-    def recording_run(*args, **kwargs):  # records IPOPT's own stats (time per callback)
-        t0 = time.perf_counter()
-        x, stats = original_run(*args, **kwargs)
-        stats = dict(stats)
-        stats["t_wall_total"] = time.perf_counter() - t0
-        captured.append(stats)
-        return x, stats
-
-    ipopt_mod._run = recording_run
+    captured = _record_ipopt_runs(ipopt_mod)
     M, method = spec["M"], spec["method"]
     p, load_s = _load_path_problem(nlpplan, M)
     out = {"import_s": import_s, "load_s": load_s, "M": M, "points": p.n_points}
@@ -178,18 +184,7 @@ def child_dwell(spec: dict) -> dict:
     from nlpplan.ladder import angle_grid, build_ladder
     from nlpplan.solvers.pso import evaluate_angles
 
-    captured = []
-    original_run = ipopt_mod._run
-
-    def recording_run(*args, **kwargs):
-        t0 = time.perf_counter()
-        x, stats = original_run(*args, **kwargs)
-        stats = dict(stats)
-        stats["t_wall_total"] = time.perf_counter() - t0
-        captured.append(stats)
-        return x, stats
-
-    ipopt_mod._run = recording_run
+    captured = _record_ipopt_runs(ipopt_mod)
     t = time.perf_counter()
     p = nlpplan.load_problem(str(PROBLEMS / "bonnet_point.toml"))
     load_s = time.perf_counter() - t
