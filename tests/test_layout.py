@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "nlpplan"
 
 #: Stage of each folder; a module may import its own stage or lower ones. Foundations are 0.
-STAGES = {"errors": 0, "units": 0, "progress": 0, "config": 0, "csvfiles": 0, "model": 1, "process": 2,
+STAGES = {"errors": 0, "units": 0, "progress": 0, "cores": 0, "config": 0, "csvfiles": 0, "model": 1, "process": 2,
           "tasks": 3, "planning": 4, "files": 5, "export": 6, "cli": 7}
 
 

@@ -1,8 +1,10 @@
 """Generated C code for the hot per-point functions, cached on disk; a clean fallback without a compiler.
 
 A CasADi function is turned into C (``CodeGenerator``), compiled once with the system C compiler
-into a shared library named by the SHA-256 of its source (which encodes robot, tool and problem
-structure), and loaded with ``casadi.external``. A repeated solve therefore pays no build cost.
+into a shared library named by the SHA-256 of its serialisation (which encodes robot, tool and
+problem structure), and loaded with ``casadi.external``. The whole-path NLP is assembled from
+per-point blocks compiled the same way (:func:`compiled_library`, used by
+``planning/solvers/path_nlp.py``), so no compile depends on the number of points. A repeated solve therefore pays no build cost.
 Where no compiler exists (or ``NLPPLAN_JIT=0``) the function runs in CasADi's virtual machine;
 nlpplan says so once.
 
@@ -58,15 +60,16 @@ def compiled(fn: ca.Function) -> ca.Function:
                       "machine (correct, but several times slower); install gcc or set CC")
         return fn
     name = fn.name()
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    gen.add(fn)
-    source = gen.dump()
-    digest = hashlib.sha256((source + ca.__version__ + " ".join(_FLAGS) + sys.platform).encode()).hexdigest()[:24]
+    # The serialisation is the function's content (cheaper than generating the source to hash it).
+    digest = content_key(name, fn.serialize(), " ".join(_FLAGS))
     if digest in _loaded:
         return _loaded[digest]
     folder = cache_dir()
     lib = folder / f"{name}_{digest}.so"
     if not lib.exists():
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(fn)
+        source = gen.dump()
         try:
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -85,66 +88,83 @@ def compiled(fn: ca.Function) -> ca.Function:
     return ext
 
 
-def nlp_cache_key(point_function: ca.Function, n_points: int, finite_steps, objective_scale: float,
-                  hessian: str) -> str:
-    """Cache key of a whole-path NLP: everything its generated code depends on.
+def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
+                     on_compile=None):
+    """Compiled twins of several functions, loaded from one cached library per group.
 
-    The per-point function's serialisation (robot, tool, objective and constraint structure),
-    the number of points, which smoothness rows exist, the objective scale and the Hessian
-    option; parameters and bounds are run-time inputs and not part of the code.
+    ``layout`` maps a group name to ``(names of the functions generated into one C file,
+    optimisation flags)``; ``build()`` returns the functions by name and is called only on a
+    cache miss (building them can cost more than loading the library). The files are compiled
+    concurrently, as many at once as the process has cores. ``key`` names the cache entry: it
+    must identify everything the code depends on (the caller hashes the functions' serialisation).
+    ``on_compile()`` is called once before compiling (a cache miss), so the caller can say so.
+
+    Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
+    compiler exists or compiling failed (said once): the caller keeps the functions as built.
     """
-    import numpy as np
+    import time
 
-    digest = hashlib.sha256()
-    for part in (point_function.serialize(), str(n_points), np.asarray(finite_steps, dtype=bool).tobytes().hex(),
-                 repr(float(objective_scale)), hessian, ca.__version__, " ".join(_NLP_FLAGS), sys.platform):
-        digest.update(part.encode() if isinstance(part, str) else part)
-    return digest.hexdigest()[:24]
-
-
-def cached_library(key: str) -> str | None:
-    """The path of an already compiled NLP library for ``key``, or None."""
-    if compiler() is None:
-        return None
-    lib = cache_dir() / f"nlp_{key}.so"
-    return str(lib) if lib.exists() else None
-
-
-def compiled_nlp_library(solver: ca.Function, key: str) -> str | None:
-    """Generate the C code of an ``nlpsol``'s functions, compile it once (cached), return the path.
-
-    Returns None (and says so once) when no compiler is available or compiling fails: the
-    caller then keeps the solver as built.
-    """
     cc = compiler()
     if cc is None:
-        _say_once("no C compiler found: IPOPT's functions run in CasADi's virtual machine "
-                  "(correct, but several times slower); install gcc or set CC")
-        return None
+        if os.environ.get("NLPPLAN_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
+            _say_once("no C compiler found: nlpplan evaluates its functions in CasADi's virtual "
+                      "machine (correct, but several times slower); install gcc or set CC")
+        return None, 0.0
     folder = cache_dir()
-    lib = folder / f"nlp_{key}.so"
-    if lib.exists():
-        return str(lib)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "nlp.c"
-            cwd = os.getcwd()
-            os.chdir(tmp)
-            try:
-                solver.generate_dependencies("nlp.c")
-            finally:
-                os.chdir(cwd)
-            out = Path(tmp) / lib.name
-            subprocess.run([cc, *_NLP_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
-                           capture_output=True, timeout=1800)
-            os.replace(out, lib)
-        return str(lib)
-    except (OSError, subprocess.SubprocessError) as exc:
-        _say_once(f"compiling the NLP's generated C code failed ({exc.__class__.__name__}): IPOPT "
-                  "runs on CasADi's virtual machine (correct, but slower)")
-        return None
+    libs = {group: folder / f"{group}_{key}.so" for group in layout}
+    from ..cores import available_cores
+    spent = 0.0
+    missing = [group for group, lib in libs.items() if not lib.exists()]
+    if missing:
+        if on_compile is not None:
+            on_compile()
+        t0 = time.perf_counter()
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            functions = build()
+            with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                commands, done = [], []
+                for group in missing:
+                    names, flags = layout[group]
+                    gen = ca.CodeGenerator(f"{group}.c", {"with_header": False})
+                    for name in names:
+                        gen.add(functions[name])
+                    src = Path(tmp) / f"{group}.c"
+                    src.write_text(gen.dump())
+                    out = Path(tmp) / libs[group].name
+                    commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"],
+                                     out, libs[group]))
+                running = []
+                while commands or running:
+                    while commands and len(running) < available_cores():
+                        command, out, lib = commands.pop(0)
+                        running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
+                                                         stderr=subprocess.PIPE), out, lib))
+                    proc, out, lib = running.pop(0)
+                    _, err = proc.communicate(timeout=900)
+                    if proc.returncode != 0:
+                        last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
+                        for other, _, _ in running:
+                            other.kill()
+                        raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
+                    done.append((out, lib))
+                for out, lib in done:  # each library appears whole (a concurrent run never sees half)
+                    os.replace(out, lib)
+        except (OSError, subprocess.SubprocessError) as exc:
+            _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
+                      "back to CasADi's virtual machine (correct, but slower)")
+            return None, time.perf_counter() - t0
+        spent = time.perf_counter() - t0
+    loaded = {}
+    for group, (names, _) in layout.items():
+        for name in names:
+            loaded[name] = ca.external(name, str(libs[group]))
+    return loaded, spent
 
 
-#: The NLP's code is large (exact Hessians); -O1 compiles several times faster than -O2.
-_NLP_FLAGS = ["-O1", "-shared", "-fPIC"]
+def content_key(*parts) -> str:
+    """A cache key over ``parts`` (str or bytes; include the flags) plus CasADi's version and the platform."""
+    digest = hashlib.sha256()
+    for part in (*parts, ca.__version__, sys.platform):
+        digest.update(part.encode() if isinstance(part, str) else part)
+    return digest.hexdigest()[:24]

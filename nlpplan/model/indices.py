@@ -151,6 +151,13 @@ def singularity_index_expr(J, length: float = 1.0):
         raise ModelError(f"singularity index: characteristic length must be > 0 m, got {length}")
     scale = ca.diag(ca.DM([1.0 / length] * 3 + [1.0] * 3))
     JN = ca.mtimes(scale, J)
+    det_jn, adj_sq = _minor_terms_function()(JN)
+    tr_m = ca.sumsqr(JN)
+    return 6.0 * ca.fabs(det_jn) / ca.sqrt(ca.fmax(tr_m * adj_sq, 1e-300))
+
+
+def _minor_terms(JN):
+    """``det J_N`` (Laplace along the last row) and ``|adj J_N|_F^2`` from the 5x5 minors."""
     minors5 = _compound_minors(JN, 5)
     full = tuple(range(6))
     det_jn = 0
@@ -160,8 +167,52 @@ def singularity_index_expr(J, length: float = 1.0):
     adj_sq = 0
     for value in minors5.values():
         adj_sq = adj_sq + value * value
-    tr_m = ca.sumsqr(JN)
-    return 6.0 * ca.fabs(det_jn) / ca.sqrt(ca.fmax(tr_m * adj_sq, 1e-300))
+    return det_jn, adj_sq
+
+
+_MINOR_TERMS: list = []
+
+
+def _minor_terms_function() -> ca.Function:
+    """:func:`_minor_terms` of a symbolic 6x6 matrix as one CasADi function, built once.
+
+    Building the Laplace expansion in Python costs ~0.25 s (thousands of scalar SX operations
+    through the Python binding); the function is kept per process and serialised in the code
+    cache (keyed by CasADi's version and this module's source of the expansion), so a fresh
+    process loads it in milliseconds. Calling it on an SX matrix inlines the same operations in
+    the same order: the expression equals the one built directly.
+    """
+    if _MINOR_TERMS:
+        return _MINOR_TERMS[0]
+    import hashlib
+    import inspect
+    import os
+    import tempfile
+
+    from .codegen import cache_dir
+
+    source = inspect.getsource(_compound_minors) + inspect.getsource(_minor_terms)
+    digest = hashlib.sha256((source + ca.__version__).encode()).hexdigest()[:16]
+    path = cache_dir() / f"lb_minor_terms_{digest}.casadi"
+    fn = None
+    if path.exists():
+        try:
+            fn = ca.Function.load(str(path))
+        except RuntimeError:
+            fn = None
+    if fn is None:
+        S = ca.SX.sym("JN", 6, 6)
+        fn = ca.Function("lb_minor_terms", [S], list(_minor_terms(S)), ["JN"], ["det", "adj_sq"])
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".casadi")
+            os.close(handle)
+            fn.save(tmp)
+            os.replace(tmp, path)
+        except (OSError, RuntimeError):
+            pass  # a read-only cache only costs the rebuild next time
+    _MINOR_TERMS.append(fn)
+    return fn
 
 
 # ------------------------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ constraints and objectives are functions of a :class:`PointContext` of symbols.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from ..cores import resolve_threads
 from ..model import indices as ix
 from ..errors import ModelError
 from ..model.kinematics import JOINT_COUNT, symbolic_pose
@@ -286,6 +288,7 @@ class CompiledProblem:
         self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
                                       ["q"], ["axis_ref_pos"])
         self.parameters = problem.parameter_matrix()  # (M, PARAM_SIZE)
+        self.threads: int | None = None  # see threads_used
         self._maps: dict = {}
 
     # -- batched numeric evaluation ---------------------------------------------------------------
@@ -298,23 +301,40 @@ class CompiledProblem:
             self._maps[key] = compiled(getattr(self, name))
         return self._maps[key]
 
-    def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192) -> list[np.ndarray]:
+    @contextlib.contextmanager
+    def threads_used(self, threads: int | None):
+        """Inside the block, :meth:`evaluate` maps over ``threads`` threads (None: every core).
+
+        ``nlpplan.solve`` wraps each method in it with the method's ``threads`` option, so the
+        ladder screens of DP/greedy/grid and every other batched evaluation use the same count.
+        """
+        previous, self.threads = self.threads, threads
+        try:
+            yield
+        finally:
+            self.threads = previous
+
+    def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192,
+                 threads: int | None = None) -> list[np.ndarray]:
         """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
 
         Returns one (N, n_i) array per output. The mapped function runs on fixed-size chunks
         through CasADi's zero-copy buffers (a row-major (W, n) array is the column-major (n, W)
-        matrix CasADi expects), so no per-element conversion happens in Python.
+        matrix CasADi expects), so no per-element conversion happens in Python. ``threads``
+        (default: :meth:`threads_used`'s, else every core the process may use) evaluate a chunk
+        in parallel; each row's result is the same as in a serial run, bit for bit.
         """
         Q = np.asarray(Q, dtype=float)
         P = np.asarray(P, dtype=float)
         n = Q.shape[0]
+        count = resolve_threads(threads if threads is not None else self.threads)
         fn = self._fast(name)
         outs = [np.zeros((n, int(fn.size1_out(i)))) for i in range(fn.n_out())]
         start = 0
         while start < n:
             size = min(chunk, n - start)
             width = chunk if size == chunk else _next_power_of_two(size)
-            runner = self._runner(name, width)
+            runner = self._runner(name, width, count if width >= 2 * count else 1)
             q_block, p_block, results = runner["q"], runner["p"], runner["out"]
             q_block[:size] = Q[start:start + size]
             p_block[:size] = P[start:start + size]
@@ -326,11 +346,12 @@ class CompiledProblem:
             start += size
         return outs
 
-    def _runner(self, name: str, width: int) -> dict:
+    def _runner(self, name: str, width: int, threads: int = 1) -> dict:
         """A mapped function with preallocated, bound input/output arrays (cached per width)."""
-        key = ("runner", name, width)
+        key = ("runner", name, width, threads)
         if key not in self._maps:
-            mapped = self._fast(name).map(width, "serial")
+            fast = self._fast(name)
+            mapped = fast.map(width, "thread", threads) if threads > 1 else fast.map(width, "serial")
             q = np.zeros((width, JOINT_COUNT))
             p = np.zeros((width, PARAM_SIZE))
             out = [np.zeros((width, int(mapped.size1_out(i)))) for i in range(mapped.n_out())]

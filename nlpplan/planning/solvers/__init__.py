@@ -49,4 +49,8 @@ def solve(problem, method: str = "ipopt", **options):
             hint = difflib.get_close_matches(key, allowed, n=1)
             extra = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ModelError(f"method {method!r}: unknown option {key!r}{extra}; allowed: {', '.join(allowed)}")
-    return METHODS[method](problem, **check_options(method, METHODS[method], merged))
+    checked = check_options(method, METHODS[method], merged)
+    # ``threads``: every batched evaluation inside this call (ladder screens, the warm start's
+    # DP, IPOPT's per-point blocks) uses the same count; results do not depend on it.
+    with problem.compiled().threads_used(checked.get("threads")):
+        return METHODS[method](problem, **checked)

@@ -381,14 +381,14 @@ def coarse_grid_advice(problem, Q, angles, step: float) -> str | None:
 
 
 def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
-             angle_max_deg: float = 180.0, knot_every: int = 1, ladder=None):
+             angle_max_deg: float = 180.0, knot_every: int = 1, threads: int | None = None, ladder=None):
     """Seed 001's DP on a γ (or α) grid of ``gamma_step_deg``.
 
     ``knot_every`` > 1 runs the DP on every n-th point (and the last), with the smoothness bound
     of the skipped segments summed; the answer then covers only the knots, and ``ipopt``
     interpolates between them. Infeasible problems raise :class:`InfeasibleError`.
     """
-    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+    options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg, "knot_every": knot_every}
     t0 = time.perf_counter()
     target = problem if knot_every == 1 else decimated(problem, knot_every)

@@ -56,8 +56,8 @@ def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int, wraps: b
 
 
 def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
-                 angle_max_deg: float = 180.0, ladder=None):
-    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+                 angle_max_deg: float = 180.0, threads: int | None = None, ladder=None):
+    options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg}
     ladder, reused, build_s = grid_ladder(problem, ladder, gamma_step_deg, angle_min_deg, angle_max_deg)
     t1 = time.perf_counter()

@@ -17,13 +17,14 @@ MAX_COMBINATIONS = 2_000_000
 
 
 def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: float = -180.0,
-               angle_max_deg: float = 180.0, spin_step_deg: float | None = None):
+               angle_max_deg: float = 180.0, spin_step_deg: float | None = None,
+               threads: int | None = None):
     """Dwell point: every grid angle (0.1° default). Path: every node combination (small only)."""
     t0 = time.perf_counter()
     is_path = problem.n_points > 1
     if gamma_step_deg is None:
         gamma_step_deg = 10.0 if is_path else 0.1
-    options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
+    options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg}
     angles = angle_grid(math.radians(gamma_step_deg), math.radians(angle_min_deg), math.radians(angle_max_deg))
     if not is_path:

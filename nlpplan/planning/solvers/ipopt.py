@@ -20,7 +20,6 @@ IPOPT never prints to the terminal; its own output goes to ``log_file`` when one
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 
@@ -42,14 +41,17 @@ _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible
 
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
               log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
-              codegen: bool = False):
-    """The IPOPT solver of the whole-path NLP, its bounds, and the parameter vector.
+              codegen: bool = True, threads: int | None = None):
+    """The IPOPT solver of the whole-path NLP, its bounds, the parameter vector, compile seconds.
 
-    With ``codegen`` the NLP's functions (objective, constraints and their derivatives) are
-    generated as C, compiled once and cached on disk (see :mod:`nlpplan.codegen`), keyed by the
-    per-point function, the number of points and the constraint layout: a repeated solve of a
-    problem of the same structure and size loads the library without building anything.
+    The NLP is assembled from per-point blocks (:mod:`.path_nlp`): f, g, ∇f, ∂g/∂q and the
+    Hessian of the Lagrangian of one point, mapped over the M points (``threads`` at once), plus
+    the constant matrix of the linear rows. With ``codegen`` (default) the per-point blocks are
+    generated C, compiled once per problem structure and cached on disk — for every number of
+    points; without a compiler or with ``codegen = false`` they run in CasADi's virtual machine.
     """
+    from .path_nlp import assemble, linear_rows, point_blocks
+
     comp = problem.compiled()
     steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
     finite = np.isfinite(steps)
@@ -58,32 +60,19 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
-            "ipopt.hessian_approximation": hessian}
+            "ipopt.hessian_approximation": hessian, "calc_lam_p": False}
     if mu_init is not None:
         opts["ipopt.mu_init"] = mu_init
     if log_file:
         opts["ipopt.output_file"] = log_file
         opts["ipopt.file_print_level"] = 5
-    solver = None
-    key = None
-    if codegen:
-        from ...model.codegen import cached_library, nlp_cache_key
-
-        key = nlp_cache_key(comp.point_nlp, M, finite, objective_scale, hessian)
-        if timed is not None:  # the rates and the time weight are baked into the code
-            key += "-t2" + hashlib.sha256(timed[0].tobytes() + repr(timed[1]).encode()).hexdigest()[:8]
-        library = cached_library(key)
-        if library is not None:
-            solver = ca.nlpsol("posture_nlp", "ipopt", library, opts)
-    if solver is None:
-        solver = ca.nlpsol("posture_nlp", "ipopt", _symbolic_nlp(comp, M, finite, objective_scale, timed),
-                           opts)
-        if codegen:
-            from ...model.codegen import compiled_nlp_library
-
-            library = compiled_nlp_library(solver, key)
-            if library is not None:
-                solver = ca.nlpsol("posture_nlp", "ipopt", library, opts)
+    blocks = point_blocks(comp, codegen=codegen)
+    rates = None if timed is None else timed[0]
+    A = linear_rows(M, finite if finite.size else np.zeros((0, 6), dtype=bool), rates)
+    nlp, derivatives = assemble(blocks, M, A, objective_scale=objective_scale,
+                                time_weight=0.0 if timed is None else timed[1],
+                                n_times=0 if timed is None else M - 1, hessian=hessian, threads=threads)
+    solver = ca.nlpsol("posture_nlp", "ipopt", nlp, {**opts, **derivatives})
     limits = problem.robot.joint_limits
     lbx = np.tile(limits[:, 0], M)
     ubx = np.tile(limits[:, 1], M)
@@ -93,7 +82,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
         lbx = np.concatenate([lbx, lo])
         ubx = np.concatenate([ubx, np.where(rows, hi, lo)])
     p = comp.parameters.ravel()  # column-major vec of the (P, M) matrix = rows of (M, P)
-    return solver, lbx, ubx, lbg, ubg, p
+    return solver, lbx, ubx, lbg, ubg, p, blocks.compile_s
 
 
 def _time_terms(problem, M: int):
@@ -101,36 +90,6 @@ def _time_terms(problem, M: int):
     if M < 2 or not problem.variable_times:
         return None
     return np.asarray(problem.joint_rate_bound, dtype=float), float(problem.objective.time_weight)
-
-
-def _symbolic_nlp(comp, M: int, finite: np.ndarray, objective_scale: float, timed=None) -> dict:
-    """The NLP as CasADi expressions: the per-point function mapped over the points.
-
-    ``timed`` = (δ ω, weight): the segment times Δt (M−1) follow the joint angles in x, the
-    objective gains ``weight · Σ Δt`` and each smoothness row becomes the two linear rows
-    ``Δq_j − δ ω_j Δt_k <= 0 <= Δq_j + δ ω_j Δt_k``.
-    """
-    X = ca.MX.sym("Q", 6, M)
-    Pm = ca.MX.sym("P", comp.parameters.shape[1], M)
-    mapped = comp.point_nlp.map(M, "serial") if M > 1 else comp.point_nlp
-    f_row, G = mapped(X, Pm)
-    g_parts = [ca.vec(G)]
-    x, f = ca.vec(X), objective_scale * ca.sum2(f_row)
-    if M > 1 and finite.any():
-        D = X[:, 1:] - X[:, :-1]
-        rows = [D]
-        if timed is not None:
-            dt = ca.MX.sym("dt", M - 1)
-            x = ca.vertcat(x, dt)
-            f = f + objective_scale * timed[1] * ca.sum1(dt)
-            R = ca.DM(timed[0]) @ dt.T  # (6, M−1): δ ω_j Δt_k
-            rows = [D - R, D + R, D]  # the timed rows, then the static (held: < π) step bound
-        for part in rows:
-            if finite.all():
-                g_parts.append(ca.vec(part))
-            else:
-                g_parts.append(ca.vertcat(*[part[j, k] for k in range(M - 1) for j in range(6) if finite[k, j]]))
-    return {"x": x, "p": ca.vec(Pm), "f": f, "g": ca.vertcat(*g_parts)}
 
 
 def _constraint_bounds(comp, M: int, step: np.ndarray, timed=None):
@@ -192,7 +151,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
                 max_iter: int = 300, tol: float = 1e-9, objective_scale: float = 1e6,
                 mu_init: float | None = 1e-6, hessian: str = "exact", linear_solver: str = "mumps",
                 starts: int = 3, coarse_step_deg: float = 10.0, log_file: str | None = None,
-                initial_q=None, warm_solution=None, codegen: bool = False):
+                initial_q=None, warm_solution=None, codegen: bool = True, threads: int | None = None):
     """Solve the posture NLP with IPOPT (path: DP warm start; dwell point: multi-start).
 
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
@@ -210,7 +169,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         raise ModelError(f"ipopt linear_solver: {exc}") from None
     options = {"warm_start": warm_start, "gamma_step_deg": gamma_step_deg, "knot_every": knot_every,
                "max_iter": max_iter, "tol": tol, "objective_scale": objective_scale, "mu_init": mu_init,
-               "hessian": hessian, "linear_solver": linear_solver, "codegen": codegen}
+               "hessian": hessian, "linear_solver": linear_solver, "codegen": codegen, "threads": threads}
     options["log_file"] = log_file  # None: no log file (the CLI keeps one with the results)
     M = problem.n_points
     if M == 1:
@@ -244,10 +203,9 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
         Q0, warm_fun, warm_time = warm.q, warm.fun, warm.timings.get("total", 0.0)
     t1 = time.perf_counter()
-    solver, lbx, ubx, lbg, ubg, p = build_nlp(problem, M, max_iter=max_iter, tol=tol,
-                                              objective_scale=objective_scale, log_file=log_file,
-                                              mu_init=mu_init, hessian=hessian,
-                                              linear_solver=linear_solver, codegen=codegen)
+    solver, lbx, ubx, lbg, ubg, p, compile_s = build_nlp(
+        problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
+        mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)
     lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
     t2 = time.perf_counter()
     def start_vector(Q):
@@ -282,7 +240,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         message += (f" ({rounds} re-solve{'s' if rounds > 1 else ''} with bounds tightened at the ends "
                     "of segments whose motion crossed them between the points)")
     count = None if first_count is None else first_count + extra_iterations
-    timings = {"warm_start": warm_time, "build": t2 - t1, "solve": t3 - t2}
+    timings = {"warm_start": warm_time, "compile": compile_s, "build": t2 - t1 - compile_s, "solve": t3 - t2}
     extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0}
     return finish(problem, "ipopt", Q, status=status, message=message, nit=count or 0,
                   nfev=int(stats.get("n_call_nlp_f", 0)) if count is not None else 0,
@@ -477,8 +435,10 @@ def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
     comp = problem.compiled()
     names = ("max_iter", "tol", "objective_scale", "log_file", "mu_init", "hessian", "linear_solver", "codegen")
     key = ("dwell_nlp",) + tuple(options[n] for n in names)
+    compile_s = 0.0
     if key not in comp._maps:  # the one-point NLP is built once per problem and options
-        comp._maps[key] = build_nlp(problem, 1, **{n: options[n] for n in names})
+        *built, compile_s = build_nlp(problem, 1, **{n: options[n] for n in names})
+        comp._maps[key] = tuple(built)
     solver, lbx, ubx, lbg, ubg, p = comp._maps[key]
     t1 = time.perf_counter()
     stages = iter([("the given start", [given], None)]) if given is not None else \
@@ -513,7 +473,8 @@ def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
                 best = (f, q, stats)
         if best is not None:
             break
-    timings = {"build": t1 - t0 + screening, "solve": time.perf_counter() - t1 - screening}
+    timings = {"compile": compile_s, "build": t1 - t0 + screening - compile_s,
+               "solve": time.perf_counter() - t1 - screening}
     where = "; ".join(tried)
     if best is not None:
         _, q, stats = best

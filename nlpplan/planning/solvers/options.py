@@ -20,12 +20,14 @@ OPTION_CHOICES = {"warm_start": ("dp", "greedy", "given"), "hessian": ("exact", 
 IPOPT_LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "spral")
 #: Numeric method options that must be > 0 (the rest must be >= 0 unless they are angles).
 POSITIVE_OPTIONS = {"gamma_step_deg", "spin_step_deg", "coarse_step_deg", "particles", "iterations",
-                    "max_iter", "tol", "objective_scale", "starts", "knot_every", "mu_init"}
+                    "max_iter", "tol", "objective_scale", "starts", "knot_every", "mu_init", "threads"}
 ANGLE_OPTIONS = {"angle_min_deg", "angle_max_deg"}
 #: Options that are data, not settings: checked by the method itself, never read from a file.
 DATA_OPTIONS = ("log_file", "initial_q", "warm_solution", "ladder")
 #: Numeric options whose value may also be None (the method's own default behaviour).
-NULLABLE_OPTIONS = {"mu_init"}
+NULLABLE_OPTIONS = {"mu_init", "threads"}
+#: Integer options whose default is None (so the type cannot come from the default).
+INTEGER_OPTIONS = {"seed", "threads"}
 
 
 #: Probes one linear solver per line in a child process: an unavailable HSL solver can crash
@@ -106,7 +108,7 @@ def check_option(key: str, value, default):
             allowed = f"one of {', '.join(map(repr, allowed_values))}" if allowed_values else "a string"
             raise ModelError(f"expected {allowed}, got {value!r}")
         return value
-    integer = (isinstance(default, int) and not isinstance(default, bool)) or key == "seed"
+    integer = (isinstance(default, int) and not isinstance(default, bool)) or key in INTEGER_OPTIONS
     if integer:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ModelError(f"expected an integer, got {value!r}")

@@ -40,11 +40,11 @@ def evaluate_angles(problem, alphas: np.ndarray, spins: np.ndarray):
 
 def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: float = 0.72,
               cognitive: float = 1.49, social: float = 1.49, seed: int | None = None,
-              angle_min_deg: float = -180.0, angle_max_deg: float = 180.0):
+              angle_min_deg: float = -180.0, angle_max_deg: float = 180.0, threads: int | None = None):
     if problem.n_points != 1:
         raise ModelError("pso is the dwell-point baseline (seed 000); for paths use dp or ipopt")
     seed = problem.seed if seed is None else seed
-    options = {"particles": particles, "iterations": iterations, "inertia": inertia,
+    options = {"threads": threads, "particles": particles, "iterations": iterations, "inertia": inertia,
                "cognitive": cognitive, "social": social, "seed": seed,
                "angle_min_deg": angle_min_deg, "angle_max_deg": angle_max_deg}
     t0 = time.perf_counter()

@@ -1,0 +1,229 @@
+"""The whole-path NLP assembled from per-point blocks, compiled once per problem structure.
+
+IPOPT asks for f, g, ∇f, ∂g/∂x and the upper triangle of the Hessian of the Lagrangian
+(docs/maths.md §6). Each is a sum or a block-diagonal stacking of per-point terms in the six
+joint angles of one point, plus linear rows (smoothness, the timed rows of variable segment
+times, the held step bound) whose Jacobian is one constant sparse matrix ``A``:
+
+* f  = s·Σ_k f_k(q_k) + s·w·Σ_k Δt_k          ∇f = [s·∇f_k ...; s·w·1]
+* g  = [g_k(q_k) ...; A x]                     ∂g/∂x = [blockdiag(∂g_k/∂q_k); A]
+* ∇²L = blockdiag(∇²_q (s·σ·f_k + λ_kᵀ g_k))  (the linear parts have none)
+
+So only five per-point functions exist as code: ``pt_f``, ``pt_g``, ``pt_grad_f`` (f, ∇f),
+``pt_jac_g`` (g, ∂g/∂q) and ``pt_hess`` (upper triangle of ∇²_q of σ f + λᵀ g, σ = s·λ_f).
+They are generated as C and compiled once per *content* of the
+per-point function (robot, tool, objective, custom terms, constraint rows: its serialisation is
+the cache key), never per number of points, and mapped over the M points in CasADi (``map``,
+``"thread"`` with ``threads`` > 1). The block nonzeros come straight from the mapped outputs:
+column-major, a (n, 6M) horizontal stack of per-point blocks has the nonzeros of the
+block-diagonal (nM, 6M) matrix in the same order.
+
+Without a compiler (or ``codegen = false``) the same functions run in CasADi's virtual machine:
+same assembly, same numbers (``tests/test_per_point_nlp.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ... import progress
+from ...cores import resolve_threads
+
+#: Bump when the per-point functions' definition changes (part of the cache key).
+BLOCKS_VERSION = "pt-blocks-1"
+
+
+@dataclass
+class PointBlocks:
+    """The per-point functions of one problem and how they were obtained."""
+
+    functions: dict          # name -> casadi.Function (compiled twin or the VM function)
+    n_g: int                 # rows of g per point
+    n_p: int                 # parameters per point
+    compiled: bool           # generated C (True) or CasADi's virtual machine
+    compile_s: float         # seconds spent compiling in this call (0 from the cache)
+    key: str                 # the cache key (content hash)
+
+
+def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
+    """The per-point functions as CasADi functions (built from ``point_nlp``'s expressions)."""
+    q, p = point_nlp.sx_in()
+    f, g = point_nlp(q, p)
+    n_g = int(g.numel())
+    sigma, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", n_g)
+    hess, _ = ca.hessian(sigma * f + ca.dot(lam, g), q)
+    pt_f = ca.Function("pt_f", [q, p], [f], ["q", "p"], ["f"])
+    pt_g = ca.Function("pt_g", [q, p], [g], ["q", "p"], ["g"])
+    functions = [pt_f, pt_g,
+                 ca.Function("pt_grad_f", [q, p], [f, ca.gradient(f, q)], ["q", "p"], ["f", "grad"]),
+                 ca.Function("pt_jac_g", [q, p], [g, ca.jacobian(g, q)], ["q", "p"], ["g", "jac"]),
+                 ca.Function("pt_hess", [q, p, sigma, lam], [ca.triu(hess)], ["q", "p", "sigma", "lam"],
+                             ["hess"]),
+                 # Never evaluated, but CasADi's IPOPT interface builds a derivative of the NLP's
+                 # f and g at set-up (its "nlp_grad"), so a compiled f and g must have one.
+                 pt_f.jacobian(), pt_g.jacobian()]
+    return {fn.name(): fn for fn in functions}
+
+
+#: What goes into which C file, at which optimisation level (compiled concurrently). Measured
+#: on the seed path's problem (2-core VM, gcc 12): the Hessian (55,000 instructions) compiles in
+#: ~1.5 s at -O0 and runs at ~35 µs per point, against ~20 s and ~19 µs at -O1 (register
+#: allocation dominates); the constraint Jacobian runs nearly as fast at -O0 (11.5 against
+#: 10.6 µs) for a tenth of the compile. ``jac_pt_f``/``jac_pt_g`` must live in the library of
+#: ``pt_f``/``pt_g`` (CasADi looks a derivative up beside its function); ∇f gains from -O1.
+CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
+              "nlp_fg": (("pt_f", "pt_g", "pt_jac_g", "jac_pt_f", "jac_pt_g"), ("-O0",)),
+              "nlp_grad": (("pt_grad_f",), ("-O1",))}
+
+
+def point_blocks(comp, *, codegen: bool = True) -> PointBlocks:
+    """The per-point functions of ``comp`` (a CompiledProblem): compiled C when possible.
+
+    Cached per problem object (``comp._maps``) and on disk by content (robot, tool, objective,
+    constraint rows), so a new path length or a new problem of the same structure compiles
+    nothing. Progress says "compiling … (once)" while the compiler runs.
+    """
+    from ...model.codegen import compiled_library, content_key
+
+    memo = ("point_blocks", bool(codegen))
+    if memo in comp._maps:
+        found = comp._maps[memo]
+        return PointBlocks(found.functions, found.n_g, found.n_p, found.compiled, 0.0, found.key)
+    point_nlp = comp.point_nlp
+    n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), point_nlp.serialize())
+    functions, spent = None, 0.0
+    if codegen:
+        stage = "compiling the per-point derivatives to C (once; cached for every path of this problem)"
+
+        def say():
+            progress.update(stage, 0, 1)
+
+        functions, spent = compiled_library(CODE_FILES, key, lambda: _symbolic_blocks(point_nlp), on_compile=say)
+        if spent:
+            progress.update(stage, 1, 1)
+    compiled = functions is not None
+    if functions is None:
+        functions = _symbolic_blocks(point_nlp)
+    blocks = PointBlocks(functions, n_g, n_p, compiled, spent, key)
+    comp._maps[memo] = blocks
+    return blocks
+
+
+def linear_rows(M: int, finite: np.ndarray, rates=None) -> ca.DM:
+    """The constant matrix ``A`` of the linear rows over ``x = [vec(Q) (6M); Δt (M−1)]``.
+
+    Rows in the NLP's order: without variable times one row ``q_{k+1,j} − q_{k,j}`` per finite
+    bound (row-major (segment, joint)); with times (``rates`` = δ ω_j) the rows
+    ``Δq − δω_j Δt_k``, then ``Δq + δω_j Δt_k``, then ``Δq`` (the static bound), each block in
+    that order.
+    """
+    nx = 6 * M + (M - 1 if rates is not None else 0)
+    k, j = np.nonzero(finite)  # row-major order of (segment, joint)
+    n = k.size
+    base_rows = np.arange(n)
+    pieces = []  # (row offsets, columns, values) per block
+
+    def step_block(offset, rate_sign):
+        rows = [offset + base_rows, offset + base_rows]
+        cols = [6 * (k + 1) + j, 6 * k + j]
+        vals = [np.ones(n), -np.ones(n)]
+        if rate_sign:
+            rows.append(offset + base_rows)
+            cols.append(6 * M + k)
+            vals.append(rate_sign * np.asarray(rates, dtype=float)[j])
+        pieces.append((np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)))
+
+    if rates is None:
+        step_block(0, 0)
+        n_rows = n
+    else:
+        step_block(0, -1.0)
+        step_block(n, +1.0)
+        step_block(2 * n, 0)
+        n_rows = 3 * n
+    if not n_rows:
+        return ca.DM(ca.Sparsity(0, nx))
+    rows = np.concatenate([p[0] for p in pieces])
+    cols = np.concatenate([p[1] for p in pieces])
+    vals = np.concatenate([p[2] for p in pieces])
+    order = np.lexsort((rows, cols))  # column-major (CCS) order
+    rows, cols, vals = rows[order], cols[order], vals[order]
+    colind = np.zeros(nx + 1, dtype=np.int64)
+    np.add.at(colind, cols + 1, 1)
+    colind = np.cumsum(colind)
+    sparsity = ca.Sparsity(n_rows, nx, colind.tolist(), rows.tolist())
+    return ca.DM(sparsity, vals)
+
+
+def _mapped(fn: ca.Function, M: int, threads: int) -> ca.Function:
+    if M == 1:
+        return fn
+    return fn.map(M, "thread", threads) if threads > 1 else fn.map(M, "serial")
+
+
+def _block_diagonal(block: ca.Sparsity, M: int, n_rows: int, n_cols: int) -> ca.Sparsity:
+    """``blockdiag(block, ..., block)`` (M times) in the top-left corner of (n_rows, n_cols)."""
+    r, c = block.size1(), block.size2()
+    colind0 = np.array(block.colind(), dtype=np.int64)
+    row0 = np.array(block.row(), dtype=np.int64)
+    nnz = row0.size
+    counts = np.diff(colind0)
+    colind = np.concatenate([[0], np.cumsum(np.tile(counts, M))])
+    rows = (row0[None, :] + r * np.arange(M)[:, None]).ravel()
+    colind = np.concatenate([colind, np.full(n_cols - c * M, colind[-1])])
+    assert rows.size == nnz * M
+    return ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
+
+
+def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, time_weight: float = 0.0,
+             n_times: int = 0, hessian: str = "exact", threads: int | None = None):
+    """``(nlp dict, nlpsol derivative options)`` of the whole path from the per-point blocks."""
+    threads = resolve_threads(threads)
+    fn = blocks.functions
+    n_g, n_p = blocks.n_g, blocks.n_p
+    nx = 6 * M + n_times
+    x, p = ca.MX.sym("x", nx), ca.MX.sym("p", n_p * M)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g * M + A.size1())
+    Q, P = ca.reshape(x[:6 * M], 6, M), ca.reshape(p, n_p, M)
+    s = float(objective_scale)
+    dt = x[6 * M:] if n_times else None
+
+    def objective(f_row):
+        f = s * ca.sum2(f_row)
+        return f + s * time_weight * ca.sum1(dt) if n_times else f
+
+    f = objective(_mapped(fn["pt_f"], M, threads)(Q, P))
+    G = _mapped(fn["pt_g"], M, threads)(Q, P)
+    A_mx = ca.MX(A)
+    g = ca.vertcat(ca.vec(G), ca.mtimes(A_mx, x)) if A.size1() else ca.vec(G)
+    nlp = {"x": x, "p": p, "f": f, "g": g}
+
+    f_row, grad = _mapped(fn["pt_grad_f"], M, threads)(Q, P)
+    grad_x = s * ca.vec(grad)
+    if n_times:
+        grad_x = ca.vertcat(grad_x, ca.DM.ones(n_times) * (s * time_weight))
+    grad_f = ca.Function("nlp_grad_f", [x, p], [objective(f_row), grad_x], ["x", "p"], ["f", "grad_f_x"])
+
+    G2, J = _mapped(fn["pt_jac_g"], M, threads)(Q, P)
+    jac_block = fn["pt_jac_g"].sparsity_out(1)
+    J_full = ca.MX(_block_diagonal(jac_block, M, n_g * M, nx), J.nz[:])
+    if A.size1():
+        J_full = ca.vertcat(J_full, A_mx)
+        G2 = ca.vertcat(ca.vec(G2), ca.mtimes(A_mx, x))
+    else:
+        G2 = ca.vec(G2)
+    jac_g = ca.Function("nlp_jac_g", [x, p], [G2, J_full], ["x", "p"], ["g", "jac_g_x"])
+    options = {"grad_f": grad_f, "jac_g": jac_g}
+    if hessian == "exact":
+        Lam = ca.reshape(lam_g[:n_g * M], n_g, M)
+        H = _mapped(fn["pt_hess"], M, threads)(Q, P, ca.repmat(s * lam_f, 1, M), Lam)
+        hess_block = fn["pt_hess"].sparsity_out(0)
+        H_full = ca.MX(_block_diagonal(hess_block, M, nx, nx), H.nz[:])
+        options["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H_full],
+                                          ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return nlp, options
+
