@@ -428,6 +428,11 @@ class _ProgressLine:
     def __call__(self, stage: str, done: int, total: int) -> None:
         if not self.enabled or total <= 0:
             return
+        if total == 1:  # one step without a measure of progress (e.g. compiling): say what runs
+            sys.stderr.write(f"\r    {stage} ..." if done == 0 else "\r" + " " * 79 + "\r")
+            sys.stderr.flush()
+            self.shown = done == 0
+            return
         width = 30
         filled = int(width * done / total)
         sys.stderr.write(f"\r    {stage}: [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}%")

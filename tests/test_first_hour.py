@@ -152,11 +152,13 @@ def test_timings_are_shown_the_same_way_everywhere(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads((out / "summary.json").read_text())
     t = summary["methods"]["ipopt"]["timings_s"]
-    own = t["total"] - t["warm_start"]
+    compile_s = t.get("compile", 0.0)  # the one-off C compile (0 on a warm code cache)
+    own = t["total"] - t["warm_start"] - compile_s
     assert own > 0 and t["warm_start"] == pytest.approx(summary["methods"]["dp"]["timings_s"]["total"])
-    text = f"{t['total']:.3f} (warm start {t['warm_start']:.3f} + own {own:.3f})"
+    parts = f"warm start {t['warm_start']:.3f}" + (f" + compile, once {compile_s:.3f}" if compile_s else "")
+    text = f"{t['total']:.3f} ({parts} + own {own:.3f})"
     progress = [ln.strip() for ln in result.stderr.splitlines() if ln.strip().startswith("optimal in")]
-    assert f"optimal in {t['total']:.3f} s (warm start {t['warm_start']:.3f} + own {own:.3f})" in progress
+    assert f"optimal in {t['total']:.3f} s ({parts} + own {own:.3f})" in progress
     row = next(ln for ln in result.stdout.splitlines() if ln.startswith("ipopt"))
     assert row.endswith(text)
     report_row = next(ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("| **ipopt**"))

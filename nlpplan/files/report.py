@@ -414,8 +414,10 @@ def motion_columns(problem, solution: Solution, points: np.ndarray) -> dict:
 # ---------------------------------------------------------------------------------------------
 # input checks
 # ---------------------------------------------------------------------------------------------
-#: Timing keys that count work another method did and this one reused (borrowed).
-BORROWED_TIMINGS = {"warm_start": "warm start", "shared_ladder": "shared ladder"}
+#: Timing keys shown apart from a method's own time: work another method did and this one
+#: reused (borrowed), and the one-off C compile of the NLP's per-point blocks (0 from the cache).
+BORROWED_TIMINGS = {"warm_start": "warm start", "shared_ladder": "shared ladder",
+                    "compile": "compile, once"}
 
 
 def timing_parts(timings: Mapping) -> tuple[float, list, float]:
@@ -1499,8 +1501,9 @@ def _report_markdown(summary: dict, plots: list, display: str) -> str:
     lines.append("")
     if any(timing_parts(e["timings_s"])[1] for e in methods.values() if e["timings_s"]):
         lines += ["Times in seconds: the total, and in brackets the part another method's work "
-                  "contributed (the DP warm start of IPOPT, the ladder greedy shares with the DP) "
-                  "plus the method's own build, solve and re-check.", ""]
+                  "contributed (the DP warm start of IPOPT, the ladder greedy shares with the DP), "
+                  "the one-off compile of the NLP's per-point C code (cached for every later path "
+                  "of this problem), plus the method's own build, solve and re-check.", ""]
     partial = [m for m, e in methods.items() if e["type"] == "solution" and not e["comparable"]
                and e["points_solved"]]
     if partial:
