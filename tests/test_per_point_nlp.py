@@ -253,3 +253,13 @@ def test_threads_option_is_validated():
     for bad in (0, -1, 1.5, "2"):
         with pytest.raises(nlpplan.ModelError, match="threads"):
             nlpplan.solve(p, "dp", threads=bad)
+
+
+def test_compiled_blocks_and_the_virtual_machine_give_identical_iterates():
+    """``codegen = false`` runs the same per-point functions in CasADi's VM: the same plan, bit for bit."""
+    p = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml")
+    warm = nlpplan.solve(p, "dp")
+    compiled = nlpplan.solve(p, "ipopt", warm_solution=warm, codegen=True)
+    vm = nlpplan.solve(p, "ipopt", warm_solution=warm, codegen=False)
+    assert compiled.nit == vm.nit and compiled.fun == vm.fun
+    assert np.array_equal(compiled.q, vm.q)

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ...errors import InfeasibleError, ModelError
-from ...model.ik import has_closed_form, nearest_solutions
+from ...model.ik import closed_form_branches, flange_targets, has_closed_form, nearest_solutions, nearest_twin
 from ..ladder import angle_grid, ik_nodes, transition_bounds
 from ..tolerance import INDEX_RTOL, bound_tolerance, bound_violation, within_bounds
 from ..verify import check
@@ -61,6 +61,10 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
             "ipopt.hessian_approximation": hessian, "calc_lam_p": False}
+    if linear_solver == "mumps":
+        # AMD ordering: MUMPS' automatic choice spent 2.9 s of 7.4 s (CPU) in the symbolic
+        # factorisation of the 10,000-point KKT system, AMD 0.13 s, same iterates (bench/).
+        opts["ipopt.mumps_pivot_order"] = 0
     if mu_init is not None:
         opts["ipopt.mu_init"] = mu_init
     if log_file:
@@ -194,9 +198,11 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
 
         warm = solve_dp(problem, gamma_step_deg=gamma_step_deg, knot_every=knot_every)
         notes.extend(warm.warnings)
+        t_interp = time.perf_counter()
         Q0 = warm.q if knot_every == 1 else interpolate_knots(problem, warm)
         warm_fun = warm.fun if knot_every == 1 else None
-        warm_time = warm.timings.get("total", 0.0)
+        # the warm start is the DP and, on knots, the interpolation to every point
+        warm_time = warm.timings.get("total", 0.0) + time.perf_counter() - t_interp
     else:
         from .greedy import solve_greedy
 
@@ -329,9 +335,17 @@ def interpolate_knots(problem, knot_solution) -> np.ndarray:
     Q[0] = Qk[0]
     knot_of = {int(k): i for i, k in enumerate(knots)}
     pass_start = problem.task.pass_starts()
+    if has_closed_form(problem.robot):  # every branch of every point at once, then a light walk
+        branches, exists = closed_form_branches(problem.robot, flange_targets(problem.robot, T))
     for k in range(1, M):
         if pass_start[k] and k in knot_of:  # a new pass starts on the DP's posture (knots hold it)
             Q[k] = Qk[knot_of[k]]
+            continue
+        if has_closed_form(problem.robot):  # nearest_solutions' rule on the precomputed branches
+            moved = nearest_twin(branches[k], Q[k - 1])
+            dist = np.where(exists[k], np.max(np.abs(moved - Q[k - 1]), axis=1), np.inf)
+            best = int(np.argmin(dist))
+            Q[k] = np.clip(moved[best], lo, hi) if np.isfinite(dist[best]) else Q[k - 1]
             continue
         q, _, ok = nearest_solutions(problem.robot, T[k:k + 1], Q[k - 1:k])
         Q[k] = np.clip(q[0], lo, hi) if ok[0] else Q[k - 1]
