@@ -25,23 +25,90 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _load_path_problem(nlpplan, M: int):
-    """The seed-001 path with M points: the shipped file, or a temp variant of milling_path.toml."""
-    if M in PATH_FILES:
+def big_path_text(M: int, knot_every: int) -> str:
+    """``milling_path_10000.toml`` with ``points = M`` and ``[methods.ipopt] knot_every`` replaced.
+
+    The same seed-001 path and problem as ``milling_path.toml``; the 10,000-point file is the
+    template because its ``[methods.ipopt]`` (knot DP warm start, generated code) is what a dense
+    path uses. Checked by parsing the result, so a reworded file fails loudly here.
+    """
+    import re
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+    text = (PROBLEMS / PATH_FILES[10000]).read_text()
+    text, n_points = re.subn(r"(?m)^points\s*=\s*\d+", f"points = {M}", text)
+    text, n_knots = re.subn(r"(?m)^knot_every\s*=\s*\d+", f"knot_every = {knot_every}", text)
+    data = tomllib.loads(text)
+    if (n_points, n_knots) != (1, 1) or data["path"]["points"] != M \
+            or data["methods"]["ipopt"]["knot_every"] != knot_every:
+        raise ValueError(f"{PATH_FILES[10000]}: expected one `points =` and one `knot_every =` line to replace")
+    return text
+
+
+def file_knot_every(M: int = 10000) -> int:
+    """``[methods.ipopt] knot_every`` of a shipped path file (1 when the file does not set it)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+    data = tomllib.loads((PROBLEMS / PATH_FILES[M]).read_text())
+    return int(data.get("methods", {}).get("ipopt", {}).get("knot_every", 1))
+
+
+def _load_path_problem(nlpplan, M: int, spec: dict | None = None):
+    """The seed-001 path with M points: the shipped file, or a temp variant of a shipped file.
+
+    ``spec["big_knot_every"]`` set: the variant of ``milling_path_10000.toml`` (see
+    :func:`big_path_text`); otherwise the shipped file for M, else ``milling_path.toml`` with M points.
+    """
+    spec = spec or {}
+    if M in PATH_FILES and "big_knot_every" not in spec:
         t = time.perf_counter()
         p = nlpplan.load_problem(str(PROBLEMS / PATH_FILES[M]))
         return p, time.perf_counter() - t
-    text = (PROBLEMS / "milling_path.toml").read_text()
-    assert "points = 5" in text
+    if "big_knot_every" in spec:
+        text = big_path_text(M, int(spec["big_knot_every"]))
+    else:
+        text = (PROBLEMS / "milling_path.toml").read_text()
+        if "points = 5" not in text:
+            raise ValueError("milling_path.toml: expected a `points = 5` line to replace")
+        text = text.replace("points = 5", f"points = {M}")
     tmp = Path(tempfile.mkdtemp(prefix="nlpplan_bench_"))
     f = tmp / f"milling_path_{M}.toml"
-    f.write_text(text.replace("points = 5", f"points = {M}"))
+    f.write_text(text)
     try:
         t = time.perf_counter()
         p = nlpplan.load_problem(str(f))
         return p, time.perf_counter() - t
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+class OptionUnavailable(Exception):
+    """The library does not (yet) know a method option the configuration asks for."""
+
+
+def _solve(nlpplan, p, method: str, spec: dict, **options):
+    """``nlpplan.solve`` plus the configuration's ``threads`` (if any), timed.
+
+    An unknown ``threads`` option (a library without it) raises :class:`OptionUnavailable`
+    instead of failing the configuration.
+    """
+    from nlpplan.errors import ModelError
+
+    if spec.get("threads") is not None:
+        options["threads"] = int(spec["threads"])
+    t = time.perf_counter()
+    try:
+        sol = nlpplan.solve(p, method, **options)
+    except ModelError as exc:
+        if "threads" in options and "unknown option 'threads'" in str(exc):
+            raise OptionUnavailable(f"option not available: {exc}") from None
+        raise
+    return sol, time.perf_counter() - t
 
 
 def _sol_record(sol, wall: float) -> dict:
@@ -68,7 +135,17 @@ def _record_ipopt_runs(ipopt_mod) -> list:
     return captured
 
 
+IPOPT_CALLBACKS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g", "t_wall_nlp_hess_l")
+
+
 def child_path(spec: dict) -> dict:
+    try:
+        return _child_path(spec)
+    except OptionUnavailable as exc:
+        return {"unavailable": str(exc)[:300]}
+
+
+def _child_path(spec: dict) -> dict:
     import warnings
 
     warnings.simplefilter("ignore")
@@ -79,49 +156,44 @@ def child_path(spec: dict) -> dict:
     import_s = time.perf_counter() - t
     captured = _record_ipopt_runs(ipopt_mod)
     M, method = spec["M"], spec["method"]
-    p, load_s = _load_path_problem(nlpplan, M)
+    p, load_s = _load_path_problem(nlpplan, M, spec)
     out = {"import_s": import_s, "load_s": load_s, "M": M, "points": p.n_points}
+    if spec.get("threads") is not None:
+        out["threads"] = int(spec["threads"])
     if method == "dp":
-        t = time.perf_counter()
-        sol = nlpplan.solve(p, "dp", gamma_step_deg=spec["step"])
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "dp", spec, gamma_step_deg=spec["step"])
+        out["main"] = _sol_record(sol, wall)
         out["main"]["nodes"] = int(sol.extra.get("nodes", 0))
         out["e2e_s"] = load_s + out["main"]["wall"]
     elif method == "greedy":
-        t = time.perf_counter()
-        sol = nlpplan.solve(p, "greedy", gamma_step_deg=spec["step"])
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "greedy", spec, gamma_step_deg=spec["step"])
+        out["main"] = _sol_record(sol, wall)
         out["e2e_s"] = load_s + out["main"]["wall"]
     elif method == "ipopt_warm":
-        t = time.perf_counter()
-        dp = nlpplan.solve(p, "dp", gamma_step_deg=spec["step"])
-        out["dp"] = _sol_record(dp, time.perf_counter() - t)
+        dp, wall = _solve(nlpplan, p, "dp", spec, gamma_step_deg=spec["step"])
+        out["dp"] = _sol_record(dp, wall)
         out["rss_after_dp_mb"] = _rss_mb()
-        t = time.perf_counter()
         # explicit options: the shipped dense-path files set their own [methods.ipopt] defaults
-        sol = nlpplan.solve(p, "ipopt", initial_q=dp.q, knot_every=1, codegen=bool(spec.get("codegen")))
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "ipopt", spec, initial_q=dp.q, knot_every=1, codegen=bool(spec.get("codegen")))
+        out["main"] = _sol_record(sol, wall)
         out["e2e_s"] = load_s + out["dp"]["wall"] + out["main"]["wall"]
     elif method == "nlp_compile":  # fills the NLP code cache for this M (a 1-iteration solve)
         import numpy as np
 
         lim = p.robot.joint_limits
         Q0 = np.tile(np.clip(0.0, lim[:, 0], lim[:, 1]), (M, 1))
-        t = time.perf_counter()
-        sol = nlpplan.solve(p, "ipopt", initial_q=Q0, codegen=True, max_iter=1)
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "ipopt", spec, initial_q=Q0, codegen=True, max_iter=1)
+        out["main"] = _sol_record(sol, wall)
         out["e2e_s"] = load_s + out["main"]["wall"]
     elif method == "ipopt_knot":
-        t = time.perf_counter()
-        sol = nlpplan.solve(p, "ipopt", knot_every=spec["knot_every"], gamma_step_deg=spec["step"],
-                            codegen=bool(spec.get("codegen")))
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "ipopt", spec, knot_every=spec["knot_every"], gamma_step_deg=spec["step"],
+                           codegen=bool(spec.get("codegen")))
+        out["main"] = _sol_record(sol, wall)
         out["e2e_s"] = load_s + out["main"]["wall"]
     elif method == "ipopt_default":  # exactly what `nlpplan.solve(problem, "ipopt")` does with the file
         out["settings"] = {k: str(v) for k, v in p.settings.get("ipopt", {}).items()}
-        t = time.perf_counter()
-        sol = nlpplan.solve(p, "ipopt")
-        out["main"] = _sol_record(sol, time.perf_counter() - t)
+        sol, wall = _solve(nlpplan, p, "ipopt", spec)
+        out["main"] = _sol_record(sol, wall)
         out["main"]["warm_start_s"] = float(sol.timings.get("warm_start", 0.0))
         out["e2e_s"] = load_s + out["main"]["wall"]
     else:
@@ -131,6 +203,10 @@ def child_path(spec: dict) -> dict:
         out["ipopt_stats"] = {k: float(v) for k, v in st.items()
                               if k.startswith("t_wall_nlp") or k.startswith("n_call_nlp")
                               or k in ("t_wall_total", "iter_count")}
+        # every IPOPT run of the solve (the library may restart IPOPT): callback wall time in total
+        out["ipopt_runs"] = len(captured)
+        out["ipopt_callbacks_s"] = sum(float(s.get(k, 0.0)) for s in captured for k in IPOPT_CALLBACKS)
+        out["ipopt_total_s"] = sum(float(s.get("t_wall_total", 0.0)) for s in captured)
     return out
 
 
@@ -163,7 +239,8 @@ def child_dwell(spec: dict) -> dict:
     out = {"load_s": load_s, "first_s": first_s, "walls": walls, "wall_median": statistics.median(walls),
            "wall_min": min(walls), "fun": float(sol.fun), "success": bool(sol.success), "status": sol.status,
            "nfev": int(sol.nfev), "nit": int(sol.nit), "alpha_deg": float(np.degrees(sol.gamma[0])),
-           "timings": {k: float(v) for k, v in sol.timings.items()}}
+           "timings": {k: float(v) for k, v in sol.timings.items()},
+           "first_timings": {k: float(v) for k, v in first.timings.items()}}
     if method == "pso":  # the library changed what PSO's nfev counts; take both from where they are
         if "ik_nodes_evaluated" in sol.extra:
             out["point_evals"], out["angle_evals"] = int(sol.extra["ik_nodes_evaluated"]), int(sol.nfev)

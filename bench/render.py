@@ -8,7 +8,7 @@ import statistics
 
 from pathlib import Path
 
-from .common import fmt, loglog_slope, median
+from .common import PATH_FILES, fmt, loglog_slope, median
 
 
 # ================================================================================================
@@ -17,7 +17,9 @@ PATH_COLS = ["M", "method", "options", "load_s", "build_s", "solve_s", "e2e_s", 
              "peak_rss_mb", "success", "repeats"]
 
 
-def write_results(out_dir: Path, info, args, path_rows, dwell_rows, build_rows, core_rows, total_s):
+def write_results(out_dir: Path, info, args, path_rows, dwell_rows, build_rows, core_rows, total_s, *,
+                  extra: dict | None = None):
+    """``extra``: issue 20's row lists (``cache_rows``, ``threads_rows``, ``big_rows``; None = not measured)."""
     # gaps to the best objective found per M
     for M in sorted({r["M"] for r in path_rows}):
         rows = [r for r in path_rows if r["M"] == M and r.get("objective_um") is not None and r.get("success")]
@@ -34,30 +36,36 @@ def write_results(out_dir: Path, info, args, path_rows, dwell_rows, build_rows, 
             if r.get("objective") is not None:
                 r["polished_objective"] = polish["fun"]
                 r["rel_gap"] = (r["objective"] - polish["fun"]) / polish["fun"]
-    write_csv(out_dir / "benchmarks.csv", path_rows, dwell_rows, build_rows)
+    extra_rows = [r for rows in (extra or {}).values() if rows for r in rows]
+    write_csv(out_dir / "benchmarks.csv", path_rows + extra_rows, dwell_rows, build_rows)
     write_core(out_dir, info, args, core_rows)
-    write_md(out_dir / "benchmarks.md", info, args, path_rows, dwell_rows, build_rows, core_rows, total_s)
+    write_md(out_dir / "benchmarks.md", info, args, path_rows, dwell_rows, build_rows, core_rows, total_s, extra=extra)
 
 
 def write_csv(path: Path, path_rows, dwell_rows, build_rows):
-    cols = ["section", "M", "method", "options", "config", "repeats", "import_s", "load_s", "build_s", "solve_s",
+    cols = ["section", "M", "method", "options", "config", "repeats", "cache", "role", "measure", "threads",
+            "knot_every", "value_s", "import_s", "load_s", "compile_s", "build_s", "solve_s",
             "check_s", "method_wall_s", "e2e_s", "e2e_spread_s", "dp_wall_s", "dp_objective_um", "warm_start_s",
             "nit", "nfev", "nodes", "objective_um", "best_um", "gap_pct", "peak_rss_mb", "rss_after_dp_mb",
             "success", "status", "cpu_s", "load_start", "t_wall_nlp_hess_l", "t_wall_nlp_jac_g", "t_wall_nlp_grad_f", "t_wall_nlp_f",
             "t_wall_nlp_g", "t_wall_total", "wall_median_s", "wall_min_s", "first_solve_s", "objective",
             "polished_objective", "rel_gap", "alpha_deg", "point_evals", "angle_evals", "coarse_nodes",
             "ipopt_f_calls", "ipopt_hess_calls", "starts", "coarse_grid_s", "nlpsol_build_s", "problem", "cache",
-            "symbolic_s", "compile_s", "first_solve_s_build", "note", "warnings", "error"]
+            "symbolic_s", "first_solve_s_build", "ipopt_callbacks_s", "ipopt_total_s", "process_wall_s",
+            "source_digests", "note", "unavailable", "warnings", "error"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for r in path_rows + dwell_rows:
-            w.writerow({k: r.get(k) for k in cols})
+            d = {k: r.get(k) for k in cols}
+            d["source_digests"] = " ".join(r.get("source_digests") or [])
+            w.writerow(d)
         for r in build_rows:
             d = {k: r.get(k) for k in cols}
             d["first_solve_s_build"] = r.get("first_solve_s")
             d["first_solve_s"] = None
             d["peak_rss_mb"] = r.get("peak_rss_mb")
+            d["source_digests"] = r.get("source_digest")
             w.writerow(d)
 
 
@@ -161,17 +169,26 @@ def _load_note(info) -> str:
     return note
 
 
-def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_rows, total_s):
+def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_rows, total_s, *, extra=None):
     L = ["# nlpplan benchmarks", ""]
     L.append(f"Command: `python bench/run.py{' --quick' if args.quick else ''}` (repeats = {args.repeats}; "
              f"full run took {total_s / 60:.1f} min). Raw numbers: `results/benchmarks.csv` (and "
              f"`bench/last_run.json`); core: `results/benchmarks_core.md`.")
-    extra = [f"--compare {args.compare}" if getattr(args, "compare", "") else "",
-             f"--spot-check {args.spot_check}" if getattr(args, "spot_check", "") else ""]
-    if any(extra):
+    rerender = [f"--compare {args.compare}" if getattr(args, "compare", "") else "",
+                f"--spot-check {args.spot_check}" if getattr(args, "spot_check", "") else ""]
+    if any(rerender):
         L.append("")
         L.append("Re-rendered after the run with `python bench/run.py --report-only "
-                 + " ".join(e for e in extra if e) + "` (the last two sections).")
+                 + " ".join(e for e in rerender if e) + "` (the last two sections).")
+    if info.get("section_s"):
+        L.append("")
+        L.append("Time per section of this run: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in info["section_s"].items())
+                 + ".")
+    L.append("")
+    digest_lines, _ = digest_summary(info, all_rows(path_rows, dwell_rows, build_rows, core_rows, extra))
+    L.extend(digest_lines)
+    L.append("")
+    L.extend(targets_table(issue20_targets(path_rows, dwell_rows, extra)))
     L.append("")
     L.append(f"**Machine**: {info['cpu']} — `nproc` = {info['nproc']}, {info['mem_gb']:.1f} GB RAM, Linux "
              f"{info['kernel']}; Python {info['python']}, CasADi {info['casadi']} (IPOPT with MUMPS), NumPy "
@@ -192,12 +209,14 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
     # ---- paths
     L.append("## 1. Milling paths (seed 001 path, M CL points)")
     L.append("")
-    L.append("| M | method | options | load (s) | build (s) | solve (s) | end-to-end (s) | IPOPT it. | objective (µm) | gap (%) | peak mem (MB) | success | runs |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| M | method | options | load (s) | compile (s) | build (s) | solve (s) | end-to-end (s) | IPOPT it. | objective (µm) | gap (%) | peak mem (MB) | success | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     notes = []
     for r in path_rows:
-        if r.get("note") or r.get("error"):
-            L.append(f"| {r['M']} | {r['method']} | {r['options']} | | | | *{'skipped' if r.get('note') else 'failed'}* | | | | | | 0 |")
+        if r.get("reused_from"):
+            notes.append(f"M = {r['M']}, {r['method']} {r['options']}: {r['reused_from']}.")
+        if r.get("note") or r.get("error") or r.get("unavailable"):
+            L.append(f"| {r['M']} | {r['method']} | {r['options']} | | | | | *{'skipped' if r.get('note') else 'failed'}* | | | | | | 0 |")
             notes.append(f"M = {r['M']}, {r['method']} {r['options']}: {r.get('note') or r.get('error')}")
             continue
         solve = fmt(r["solve_s"])
@@ -206,11 +225,14 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
             e2e = f"{fmt(r['e2e_s'])} (DP {fmt(r['dp_wall_s'])})"
         if r["config"] in ("ipopt_knot", "ipopt_default"):
             e2e = f"{fmt(r['e2e_s'])} (DP {fmt(r.get('warm_start_s'))})"
+        if r["M"] == 10000 and r["config"] == "dp" and r["options"] == "γ step 1°":  # issue 20's target
+            e2e += f" (target ≤ 20 s: {'met' if r['e2e_s'] <= 20 else '**missed**'})"
         gap = r.get("gap_pct")
         gap_s = "0 (best)" if gap is not None and gap == 0 else (f"{gap:.2g}" if gap is not None else "–")
         stale = r.get("source_digests") and info.get("source_digest_end") not in r["source_digests"]
         mark = " †" if stale else ""
-        L.append(f"| {r['M']} | {r['method']}{mark} | {r['options']} | {fmt(r['load_s'])} | {fmt(r['build_s'])} | {solve} | "
+        L.append(f"| {r['M']} | {r['method']}{mark} | {r['options']} | {fmt(r['load_s'])} | {fmt(r.get('compile_s'))} | "
+                 f"{fmt(r['build_s'])} | {solve} | "
                  f"{e2e} | {fmt(r.get('nit'))} | {r['objective_um']:.6f} | {gap_s} | {fmt(r['peak_rss_mb'])} | "
                  f"{fmt(r['success'])} | {r['repeats']} |")
     L.append("")
@@ -218,7 +240,9 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
              "brackets; with `knot_every` the DP runs on every 10th point and `ipopt` interpolates between the "
              "knots, which is included in end-to-end). DP 0.1° and everything at M = 10000 ran once (runs column). "
              "Every IPOPT row passes `codegen` and `knot_every` explicitly, except *file defaults*, which is "
-             "`nlpplan.solve(problem, \"ipopt\")` with the shipped file's `[methods.ipopt]`. "
+             "`nlpplan.solve(problem, \"ipopt\")` with the shipped file's `[methods.ipopt]`. *compile* = "
+             "`sol.timings[\"compile\"]` (generating and compiling C; 0 on a warm cache; – where the library "
+             "does not report it), kept apart from build and solve. "
              + ("† = measured on library sources other than the final ones (edited during the run)."
                 if any(r.get("source_digests") and info.get("source_digest_end") not in r["source_digests"]
                        for r in path_rows) else ""))
@@ -271,6 +295,10 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
         s = loglog_slope(pts)
         slopes[label] = s
         L.append(f"| {label} | {', '.join(str(m) for m, _ in pts) or '–'} | {('%.2f' % s) if s is not None else 'n/a (needs ≥ 2 M ≥ 100)'} |")
+    # ---- issue 20's configurations
+    L.extend(cache_section_text(extra))
+    L.extend(threads_section_text(extra, info))
+    L.extend(big_section_text(extra))
     # ---- dwell
     if dwell_rows:
         L.extend(dwell_section(dwell_rows, args))
@@ -300,7 +328,10 @@ def dwell_section(dwell_rows, args) -> list[str]:
         if "error" in r:
             L.append(f"| {r['method']} | error: {r['error']} |||||||||")
             continue
-        L.append(f"| {r['method']} | {r['wall_median_s'] * 1e3:.2f} | {r['wall_min_s'] * 1e3:.2f} | {r['first_solve_s'] * 1e3:.0f} | "
+        first = f"{r['first_solve_s'] * 1e3:.0f}"
+        if r["method"] == "ipopt":  # issue 20's target
+            first += f" (target ≤ 100: {'met' if r['first_solve_s'] <= 0.1 else '**missed**'})"
+        L.append(f"| {r['method']} | {r['wall_median_s'] * 1e3:.2f} | {r['wall_min_s'] * 1e3:.2f} | {first} | "
                  f"{r['nfev']} | {r['point_evals']} | {r['angle_evals']} | {r['objective']:.12e} | "
                  f"{r.get('rel_gap', float('nan')):.2e} | {r['alpha_deg']:.4f} | {fmt(r['success'])} |")
     L.append("")
@@ -375,7 +406,7 @@ def _targets(L, path_rows, dwell_rows, core_rows, slopes, ipr):
     jit = next((r for r in core_rows if r.get("jit") == "1" and "us_per_config" in r), None)
     vm = next((r for r in core_rows if r.get("jit") == "0" and "us_per_config" in r), None)
     L.append("")
-    L.append("## Targets")
+    L.append("## Targets of the earlier speed issue")
     L.append("")
     L.append("| target | measured | verdict |")
     L.append("|---|---|---|")
@@ -642,4 +673,292 @@ def analysis_text(path_rows, dwell_rows, core_rows, slopes) -> list[str]:
                  f"coarse grid already brackets the optimum), a coarser start grid, and `codegen=True` for the "
                  f"one-point NLP.")
     return L
+
+
+
+# ================================================================================================
+# Issue 20: targets table, source digests, cold/warm cache, 2 threads vs 1, 100,000 points
+# ================================================================================================
+
+#: The full 1° DP's objective on the 10,000-point file before issue 20 (bench/last_run.json of
+#: commit c651663, library digest c267d21fba9f9e8b): issue 20 asks for the same value to 1e-12.
+DP_10000_REFERENCE_UM = 299042.14587332425
+DP_10000_REFERENCE_FROM = "the 1° DP of the run before issue 20 (library digest c267d21fba9f9e8b)"
+
+NOT_MEASURED = "not measured"
+
+
+def _ok(row) -> bool:
+    return bool(row) and "error" not in row and "unavailable" not in row and not row.get("note")
+
+
+def _failed(row) -> str:
+    """Why a row has no numbers ("" when it has them)."""
+    if not row:
+        return NOT_MEASURED
+    if "unavailable" in row:
+        return "option not available"
+    if row.get("error"):
+        return f"failed ({row['error'][:120]})"
+    if row.get("note"):
+        return row["note"][:160]
+    return ""
+
+
+def _runs(row) -> str:
+    n = row.get("repeats") if row else None
+    if not n:
+        return ""
+    return "median of 3 processes" if n == 3 else ("1 process" if n == 1 else f"median of {n} processes")
+
+
+def _find(rows, **match):
+    for r in rows or []:
+        if all(r.get(k) == v for k, v in match.items()):
+            return r
+    return None
+
+
+def issue20_targets(path_rows, dwell_rows, extra) -> list[dict]:
+    """Issue 20's targets, each {target, measured, met (True/False/None = not measured), row}."""
+    extra = extra or {}
+    T = []
+
+    def add(target, measured, met, row):
+        T.append({"target": target, "measured": measured, "met": met, "row": row})
+
+    cache = extra.get("cache_rows")
+    cold, warm = _find(cache, cache="cold"), _find(cache, cache="warm")
+    file = (cold or warm or {}).get("file", "milling_path_10000.toml")
+    where = "§ Cold vs warm code cache"
+    target = f"`{file}`, IPOPT file defaults, end to end: cold cache ≤ 1.5× warm"
+    if _ok(cold) and _ok(warm):
+        ratio = cold["e2e_s"] / warm["e2e_s"]
+        add(target, f"cold {fmt(cold['e2e_s'])} s / warm {fmt(warm['e2e_s'])} s = {ratio:.2f}× ({_runs(cold)})",
+            ratio <= 1.5, where)
+    else:
+        add(target, _failed(cold) or _failed(warm), False if cold and "error" in cold else None, where)
+    if _ok(warm):
+        add("… warm cache ≤ 4 s end to end (8.4 s before)", f"{fmt(warm['e2e_s'])} s ({_runs(warm)})",
+            warm["e2e_s"] <= 4.0, where)
+    else:
+        add("… warm cache ≤ 4 s end to end (8.4 s before)", _failed(warm), None, where)
+
+    big = extra.get("big_rows")
+    run, ref = _find(big, role="run"), _find(big, role="reference")
+    M = (run or {}).get("M", 100_000)
+    where = f"§ {M:,} points (generated)"
+    if _ok(run):
+        add(f"{M:,} points, IPOPT end to end ≤ 60 s", f"{fmt(run['e2e_s'])} s ({_runs(run)})",
+            run["e2e_s"] <= 60.0 and run["success"], where)
+        add(f"{M:,} points, peak memory ≤ 6 GB", f"{run['peak_rss_mb'] / 1024:.2f} GB", run["peak_rss_mb"] <= 6 * 1024,
+            where)
+    else:
+        add(f"{M:,} points, IPOPT end to end ≤ 60 s", _failed(run), False if run and "error" in run else None, where)
+        add(f"{M:,} points, peak memory ≤ 6 GB", _failed(run), False if run and "error" in run else None, where)
+    if _ok(run) and _ok(ref):
+        rel = abs(run["objective_um"] - ref["objective_um"]) / abs(ref["objective_um"])
+        add(f"{M:,} points: objective = the solve seeded at 10× coarser knots, to 1e-6 relative",
+            f"{rel:.1e} (knot_every {run['knot_every']} vs {ref['knot_every']})", rel <= 1e-6, where)
+    else:
+        add(f"{M:,} points: objective = the solve seeded at 10× coarser knots, to 1e-6 relative",
+            _failed(ref) if _ok(run) else NOT_MEASURED, None, where)
+
+    d10 = _find(path_rows, M=10000, config="dp", options="γ step 1°")
+    where = "§ 1, M = 10000, DP γ step 1°" + (" (= § 2 threads vs 1, threads=2)" if (d10 or {}).get("reused_from") else "")
+    if _ok(d10) and d10.get("e2e_s") is not None:
+        add("full 1° DP on 10,000 points ≤ 20 s (70.8 s before)", f"{fmt(d10['e2e_s'])} s ({_runs(d10)})",
+            d10["e2e_s"] <= 20.0, where)
+        rel = abs(d10["objective_um"] - DP_10000_REFERENCE_UM) / DP_10000_REFERENCE_UM
+        add("… same objective as before to 1e-12 relative",
+            f"{rel:.1e} ({d10['objective_um']:.9f} vs {DP_10000_REFERENCE_UM:.9f} µm)", rel <= 1e-12, where)
+    else:
+        add("full 1° DP on 10,000 points ≤ 20 s (70.8 s before)", _failed(d10), None, where)
+        add("… same objective as before to 1e-12 relative", _failed(d10), None, where)
+
+    threads = extra.get("threads_rows")
+    for measure in ("IPOPT callbacks", "DP 1° ladder build"):
+        one, two = _find(threads, measure=measure, threads=1), _find(threads, measure=measure, threads=2)
+        M = (one or two or {}).get("M")
+        where = "§ 2 threads vs 1" + (f", M = {M}" if M else "")
+        target = f"2 threads vs 1 ≥ 1.6× on the {'IPOPT callbacks' if measure.startswith('IPOPT') else 'ladder build'}"
+        if _ok(one) and _ok(two) and one.get("value_s") and two.get("value_s"):
+            ratio = one["value_s"] / two["value_s"]
+            add(target, f"{fmt(one['value_s'])} s / {fmt(two['value_s'])} s = {ratio:.2f}× ({_runs(one)})",
+                ratio >= 1.6, where)
+        else:
+            add(target, _failed(one) or _failed(two) or "no time recorded", None, where)
+
+    ipr = next((r for r in dwell_rows or [] if r.get("method") == "ipopt"), None)
+    where = "§ 2, dwell point, ipopt"
+    if _ok(ipr) and ipr.get("first_solve_s") is not None:
+        add("dwell point: first solve in a fresh process ≤ 100 ms (223 ms before)",
+            f"{ipr['first_solve_s'] * 1e3:.0f} ms ({_runs(ipr)})", ipr["first_solve_s"] <= 0.100, where)
+    else:
+        add("dwell point: first solve in a fresh process ≤ 100 ms (223 ms before)", _failed(ipr), None, where)
+    return T
+
+
+def targets_table(targets) -> list[str]:
+    L = ["## Targets of issue 20", "",
+         "| target | measured | met | row |", "|---|---|---|---|"]
+    for t in targets:
+        met = "–" if t["met"] is None else ("yes" if t["met"] else "**no**")
+        L.append(f"| {t['target']} | {t['measured']} | {met} | {t['row']} |")
+    n_met = sum(1 for t in targets if t["met"])
+    n_no = sum(1 for t in targets if t["met"] is False)
+    n_na = sum(1 for t in targets if t["met"] is None)
+    L.append("")
+    L.append(f"{n_met} of {len(targets)} met, {n_no} missed" + (f", {n_na} not measured" if n_na else "") + ".")
+    return L
+
+
+def all_rows(path_rows, dwell_rows, build_rows, core_rows, extra) -> list[tuple[str, dict]]:
+    """Every rendered row with a short label saying where it is."""
+    out = []
+    for r in path_rows:
+        out.append((f"§ 1 M = {r.get('M')} {r.get('method')} {r.get('options')}", r))
+    for r in dwell_rows:
+        out.append((f"dwell {r.get('method')}", r))
+    for r in build_rows:
+        out.append((f"build {r.get('problem')} {r.get('cache')}", r))
+    for r in core_rows:
+        out.append((f"core {r.get('mode')}", r))
+    for key, rows in (extra or {}).items():
+        for r in rows or []:
+            out.append((f"{key.replace('_rows', '')} M = {r.get('M')} {r.get('options')}", r))
+    return out
+
+
+def _row_digests(r) -> list[str]:
+    if r.get("source_digests"):
+        return list(r["source_digests"])
+    return [r["source_digest"]] if r.get("source_digest") else []
+
+
+def digest_summary(info, labelled_rows) -> tuple[list[str], bool]:
+    """One line when every measured row shares one library digest; a loud block otherwise."""
+    measured = [(label, r) for label, r in labelled_rows
+                if not r.get("note") and r.get("repeats", 1) != 0]
+    per = {}
+    missing = []
+    for label, r in measured:
+        ds = _row_digests(r)
+        if not ds:
+            missing.append(label)
+        for d in ds:
+            per.setdefault(d, []).append(label)
+    end = info.get("source_digest_end")
+    if len(per) == 1 and not missing:
+        (d,) = per
+        tail = "" if end in (None, d) else f" — **but the sources at the end of the run had digest {end}**"
+        return [f"**Library version**: all {len(measured)} measured rows share one source digest, `{d}` "
+                f"(SHA-256 of `nlpplan/**/*.py`, recorded by each child process){tail}."], end in (None, d)
+    L = ["**⚠ WARNING — THE ROWS DO NOT SHARE ONE LIBRARY VERSION.** The tables mix measurements on "
+         "different library sources (or rows without a recorded digest), so they do not describe one "
+         "version; re-run `python bench/run.py` on unchanging sources. Rows per source digest:", ""]
+    for d, labels in sorted(per.items(), key=lambda kv: -len(kv[1])):
+        mark = " (sources at the end of the run)" if d == end else ""
+        shown = "; ".join(labels[:6]) + (f"; … {len(labels) - 6} more" if len(labels) > 6 else "")
+        L.append(f"* `{d}`{mark}: {len(labels)} row{'s' if len(labels) != 1 else ''} — {shown}")
+    if missing:
+        shown = "; ".join(missing[:6]) + (f"; … {len(missing) - 6} more" if len(missing) > 6 else "")
+        L.append(f"* no digest recorded: {len(missing)} rows — {shown}")
+    return L, False
+
+
+def cache_section_text(extra) -> list[str]:
+    rows = (extra or {}).get("cache_rows")
+    L = ["", "## Cold vs warm code cache (issue 20)", ""]
+    if not rows:
+        return L + [f"{NOT_MEASURED.capitalize()} (section `cache` was not run; raw file without `cache_rows`)."]
+    f = rows[0].get("file", "milling_path_10000.toml")
+    L.append(f"`nlpplan.solve(load_problem(\"problems/{f}\"), \"ipopt\")` with the file's defaults, each in a fresh "
+             f"process: *cold* = a fresh empty `NLPPLAN_CACHE_DIR`; *warm* = the next process on the folder the "
+             f"cold one filled. End to end = load + solve (as in § 1); process = the whole child incl. "
+             f"interpreter start and `import nlpplan`.")
+    L.append("")
+    L.append("| cache | end to end (s) | compile (s) | build (s) | solve (s) | DP warm start (s) | process (s) | IPOPT it. | objective (µm) | peak mem (MB) | runs (s) | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if not _ok(r):
+            L.append(f"| {r.get('cache')} | {_failed(r)} | | | | | | | | | | {r.get('repeats', 0)} |")
+            continue
+        runs = ", ".join(fmt(x) for x in r.get("e2e_runs_s") or [])
+        L.append(f"| {r['cache']} | {fmt(r['e2e_s'])} | {fmt(r.get('compile_s'))} | {fmt(r.get('build_s'))} | "
+                 f"{fmt(r.get('solve_s'))} | {fmt(r.get('warm_start_s'))} | {fmt(r.get('process_wall_s'))} | "
+                 f"{fmt(r.get('nit'))} | {r['objective_um']:.6f} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
+    cold, warm = _find(rows, cache="cold"), _find(rows, cache="warm")
+    if _ok(cold) and _ok(warm):
+        L.append("")
+        L.append(f"Cold / warm = {cold['e2e_s'] / warm['e2e_s']:.2f}× (target ≤ 1.5×); warm {fmt(warm['e2e_s'])} s "
+                 f"(target ≤ 4 s).")
+    return L
+
+
+def threads_section_text(extra, info) -> list[str]:
+    rows = (extra or {}).get("threads_rows")
+    L = ["", "## 2 threads vs 1 (issue 20)", ""]
+    if not rows:
+        return L + [f"{NOT_MEASURED.capitalize()} (section `threads` was not run; raw file without `threads_rows`)."]
+    M = rows[0].get("M")
+    L.append(f"M = {M} (`{PATH_FILES.get(M, f'{M} points')}`), warm code cache, method option `threads` = 1 or 2 "
+             f"(the process may use {info.get('cpus_allowed', '?')} CPUs). *IPOPT callbacks* = the sum of IPOPT's "
+             f"`t_wall_nlp_*` timers (f, g, ∇f, Jacobian, Hessian of the Lagrangian) over the solve's IPOPT runs, "
+             f"file defaults; *DP 1° ladder build* = `sol.timings[\"build\"]` of `solve(p, \"dp\", gamma_step_deg=1)`.")
+    L.append("")
+    L.append("| measure | threads | time (s) | compile (s) | build (s) | solve (s) | end to end (s) | objective (µm) | peak mem (MB) | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if not _ok(r):
+            L.append(f"| {r['measure']} | {r['threads']} | {_failed(r)} | | | | | | | {r.get('repeats', 0)} |")
+            continue
+        L.append(f"| {r['measure']} | {r['threads']} | {fmt(r.get('value_s'))} | {fmt(r.get('compile_s'))} | "
+                 f"{fmt(r.get('build_s'))} | {fmt(r.get('solve_s'))} | {fmt(r['e2e_s'])} | {r['objective_um']:.6f} | "
+                 f"{fmt(r['peak_rss_mb'])} | {r['repeats']} |")
+    L.append("")
+    for measure in ("IPOPT callbacks", "DP 1° ladder build"):
+        one, two = _find(rows, measure=measure, threads=1), _find(rows, measure=measure, threads=2)
+        if _ok(one) and _ok(two) and one.get("value_s") and two.get("value_s"):
+            same = one["objective_um"] == two["objective_um"]
+            L.append(f"* {measure}: 1 thread / 2 threads = {one['value_s'] / two['value_s']:.2f}× (target ≥ 1.6×); "
+                     f"objectives {'identical' if same else '**differ** (' + repr(one['objective_um']) + ' vs ' + repr(two['objective_um']) + ' µm)'}.")
+    return L
+
+
+def big_section_text(extra) -> list[str]:
+    rows = (extra or {}).get("big_rows")
+    if not rows:
+        return ["", "## 100,000 points (generated; issue 20)", "",
+                f"{NOT_MEASURED.capitalize()} (section `big` was not run; raw file without `big_rows`)."]
+    run = _find(rows, role="run") or rows[0]
+    M = run.get("M")
+    L = ["", f"## {M:,} points (generated; issue 20)", ""]
+    L.append(f"A generated {M:,}-point version of the seed-001 path (bench only): `problems/milling_path_10000.toml` "
+             f"with `points = {M}` and its `[methods.ipopt] knot_every` scaled with M (the same number of knots), "
+             f"solved by `nlpplan.solve(p, \"ipopt\")` with those file defaults on a warm code cache; the reference "
+             f"is the same solve seeded by the DP at 10× coarser knots."
+             + (f" Watchdog: a run is {run['limits']}." if run.get("limits") else ""))
+    L.append("")
+    L.append("| run | knot_every | end to end (s) | compile (s) | build (s) | solve (s) | DP warm start (s) | IPOPT it. | objective (µm) | peak mem (GB) | success | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        label = "main" if r.get("role") == "run" else "reference (10× coarser knots)"
+        if not _ok(r):
+            L.append(f"| {label} | {r.get('knot_every')} | {_failed(r)} | | | | | | | | | {r.get('repeats', 0)} |")
+            continue
+        L.append(f"| {label} | {r['knot_every']} | {fmt(r['e2e_s'])} | {fmt(r.get('compile_s'))} | {fmt(r.get('build_s'))} | "
+                 f"{fmt(r.get('solve_s'))} | {fmt(r.get('warm_start_s'))} | {fmt(r.get('nit'))} | {r['objective_um']:.6f} | "
+                 f"{r['peak_rss_mb'] / 1024:.2f} | {fmt(r['success'])} | {r['repeats']} |")
+    ref = _find(rows, role="reference")
+    L.append("")
+    L.append(("Ran once (one process per row): a " + f"{M:,}" + "-point solve is too slow to repeat within the run's budget."
+              if (run.get("repeats") or 0) <= 1 else f"Main row: median of {run['repeats']} processes; reference: 1."))
+    if _ok(run) and _ok(ref):
+        rel = abs(run["objective_um"] - ref["objective_um"]) / abs(ref["objective_um"])
+        L.append(f"Relative objective difference to the reference: {rel:.2e} (target ≤ 1e-6)."
+                 + (" Bit-identical: on this straight path both knot DPs probably pick the same angle, so the two "
+                    "solves start from the same postures and the check says little about the seed." if rel == 0 else ""))
+    return L
+
 

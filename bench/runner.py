@@ -21,6 +21,15 @@ from .common import MARK, PATH_FILES, PROBLEMS, ROOT, median, source_digest
 from .render import write_results
 
 RUN_SCRIPT = ROOT / "bench" / "run.py"
+#: ``--only`` sections, in run order.
+SECTIONS = ("build", "cache", "threads", "big", "path", "dwell", "core")
+#: The raw file's lists of issue 20's sections (absent in raw files of earlier runs).
+ISSUE20_KEYS = ("cache_rows", "threads_rows", "big_rows")
+
+
+def issue20_rows(raw: dict) -> dict:
+    """Issue 20's row lists of a raw file; None for a section the file lacks (rendered "not measured")."""
+    return {key: raw.get(key) for key in ISSUE20_KEYS}
 
 
 def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rss_gb: float) -> dict:
@@ -107,7 +116,8 @@ def machine_info() -> dict:
             "casadi": versions[0] if versions else "?", "numpy": versions[1] if len(versions) > 1 else "?",
             "scipy": versions[2] if len(versions) > 2 else "?", "nlpplan": versions[3] if len(versions) > 3 else "?",
             "cc": cc_version, "kernel": platform.release(), "loadavg": os.getloadavg(),
-            "ipopt_codegen": len(versions) > 4 and versions[4] == "True"}
+            "ipopt_codegen": len(versions) > 4 and versions[4] == "True",
+            "cpus_allowed": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()}
 
 
 
@@ -135,7 +145,7 @@ def path_configs(Ms, repeats: int, skip_dp01_m5: bool, codegen: bool = False) ->
             configs.append({"kind": "path", "M": M, "method": "ipopt_warm", "config": "ipopt_warm_codegen",
                             "codegen": True, "step": 1.0, "label": "IPOPT",
                             "options": "warm start: DP 1°, codegen=True", "repeats": 1 if slow_m else repeats})
-        if M >= 100:
+        if 100 <= M < 10000:  # dropped at M = 10000 (issue 20's time budget): VM IPOPT from a knot DP, shown at 1000
             k = 10
             configs.append({"kind": "path", "M": M, "method": "ipopt_knot", "step": 1.0, "knot_every": k,
                             "label": "IPOPT", "options": f"knot_every={k} (DP 1° on knots)",
@@ -161,9 +171,16 @@ def file_ipopt_settings(M: int) -> dict:
 
 
 def aggregate_path(cfg: dict, runs: list[dict]) -> dict:
-    ok = [r for r in runs if "error" not in r]
     row = {"section": "path", "M": cfg["M"], "method": cfg["label"], "options": cfg["options"],
            "config": cfg.get("config", cfg["method"]), "repeats": len(runs)}
+    if cfg.get("threads") is not None:
+        row["threads"] = int(cfg["threads"])
+    unavailable = [r["unavailable"] for r in runs if "unavailable" in r]
+    if unavailable:
+        row["unavailable"] = unavailable[0]
+        row["source_digests"] = sorted({r.get("source_digest") for r in runs if r.get("source_digest")})
+        return row
+    ok = [r for r in runs if "error" not in r]
     if not ok:
         row["error"] = runs[0].get("error") if runs else "not run"
         return row
@@ -171,6 +188,7 @@ def aggregate_path(cfg: dict, runs: list[dict]) -> dict:
     row.update({
         "import_s": median([r["import_s"] for r in ok]),
         "load_s": median([r["load_s"] for r in ok]),
+        "compile_s": median([x["timings"].get("compile") for x in m]),
         "build_s": median([x["timings"].get("build") for x in m]),
         "solve_s": median([x["timings"].get("solve") for x in m]),
         "check_s": median([x["timings"].get("check") for x in m]),
@@ -186,6 +204,10 @@ def aggregate_path(cfg: dict, runs: list[dict]) -> dict:
         "nfev": int(median([x["nfev"] for x in m])),
         "warnings": " | ".join(sorted({w for x in m for w in x["warnings"]}))[:300],
         "e2e_spread_s": (max(r["e2e_s"] for r in ok) - min(r["e2e_s"] for r in ok)) if len(ok) > 1 else None,
+        "e2e_runs_s": [r["e2e_s"] for r in ok],
+        "process_wall_s": median([r.get("process_wall_s") for r in ok]),
+        "ipopt_callbacks_s": median([r.get("ipopt_callbacks_s") for r in ok]),
+        "ipopt_total_s": median([r.get("ipopt_total_s") for r in ok]),
     })
     if cfg["method"] == "dp":
         row["nodes"] = int(median([x.get("nodes", 0) for x in m]))
@@ -230,6 +252,128 @@ def estimate_skipped(rows: list[dict], cfg: dict) -> str:
 
 
 # ------------------------------------------------------------------------------------------------
+# Issue 20's configurations: cold vs warm code cache, 100,000 points, 2 threads vs 1.
+
+def _repeat(cfg: dict, n: int, log, label: str, *, env_extra=None, **limits) -> list[dict]:
+    """``n`` fresh children of one configuration (stops early on an error or a missing option)."""
+    runs = []
+    for i in range(n):
+        r = run_child(cfg, env_extra=env_extra, **limits)
+        runs.append(r)
+        log(f"{label} run {i + 1}/{n}: " + (r.get("error") or r.get("unavailable") or
+                                             f"e2e {r['e2e_s']:.3f} s, f {r['main']['fun'] * 1e6:.6f} µm, "
+                                             f"{r['peak_rss_mb']:.0f} MB"))
+        if "error" in r or "unavailable" in r:
+            break
+    return runs
+
+
+def cache_section(args, limits, log, tmp_dirs: list) -> tuple[list[dict], str | None]:
+    """IPOPT with the shipped file's defaults on a cold (fresh, empty) and a warm C code cache.
+
+    Each repeat: a fresh empty ``NLPPLAN_CACHE_DIR`` → the cold process; then a second process on
+    that folder (the cache the first one filled) → the warm one. Returns the rows and the last
+    filled folder (reused warm by the threads and 100,000-point sections).
+    """
+    M = args.cache_m
+    desc = ", ".join(f"{k}={v}" for k, v in file_ipopt_settings(M).items()) or "library defaults"
+    cold, warm, filled = [], [], None
+    for i in range(args.repeats):
+        tmp = tempfile.mkdtemp(prefix="nlpplan_cache20_")
+        tmp_dirs.append(tmp)
+        for state, runs in (("cold", cold), ("warm", warm)):
+            r = run_child({"kind": "path", "M": M, "method": "ipopt_default"},
+                          env_extra={"NLPPLAN_CACHE_DIR": tmp}, **limits)
+            runs.append(r)
+            log(f"cache M={M} {state} {i + 1}/{args.repeats}: "
+                + (r.get("error") or f"e2e {r['e2e_s']:.2f} s, process {r['process_wall_s']:.2f} s"))
+        if "error" not in cold[-1]:
+            filled = tmp
+    rows = []
+    for state, runs in (("cold", cold), ("warm", warm)):
+        row = aggregate_path({"M": M, "label": "IPOPT", "options": f"file defaults ({desc}), {state} cache",
+                              "method": "ipopt_default", "config": f"ipopt_default_{state}"}, runs)
+        row.update({"section": "cache", "cache": state, "file": PATH_FILES[M]})
+        rows.append(row)
+    return rows, filled
+
+
+def fill_cache(M: int, cache: str, log, limits) -> None:
+    """One untimed IPOPT solve of the shipped M-point file that fills ``cache``."""
+    r = run_child({"kind": "path", "M": M, "method": "ipopt_default"}, env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
+    log(f"fill code cache for M={M}: " + (r.get("error") or f"{r['process_wall_s']:.1f} s"))
+
+
+def threads_section(args, limits, log, cache: str) -> list[dict]:
+    """1 vs 2 threads: IPOPT's callback time (file defaults) and the DP 1° ladder build, warm cache."""
+    M = args.threads_m
+    rows = []
+    for measure, cfg in (("IPOPT callbacks", {"kind": "path", "M": M, "method": "ipopt_default"}),
+                         ("DP 1° ladder build", {"kind": "path", "M": M, "method": "dp", "step": 1.0})):
+        for threads in (1, 2):
+            c = dict(cfg, threads=threads)
+            runs = _repeat(c, args.repeats, log, f"threads M={M} {measure} threads={threads}",
+                           env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
+            row = aggregate_path(dict(c, label="IPOPT" if measure.startswith("IPOPT") else "DP",
+                                      options=f"threads={threads}", config=f"{cfg['method']}_threads"), runs)
+            row.update({"section": "threads", "measure": measure, "threads": threads})
+            if "error" not in row and "unavailable" not in row:
+                row["value_s"] = row["ipopt_callbacks_s"] if measure.startswith("IPOPT") else row["build_s"]
+            rows.append(row)
+    return rows
+
+
+def reusable_rows(extra: dict, info: dict) -> dict:
+    """§ 1 configurations an issue 20 section has already measured, keyed (M, config, γ step).
+
+    The threads section's DP 1° with ``threads=2`` is § 1's DP 1° when 2 is the default (the process
+    may use 2 CPUs); the cache section's warm run is § 1's *file defaults* row (both: a warm code
+    cache, 3 processes instead of 1).
+    """
+    out = {}
+    for r in extra.get("threads_rows") or []:
+        if (r.get("measure") == "DP 1° ladder build" and r.get("threads") == 2 and info.get("cpus_allowed") == 2
+                and "error" not in r and "unavailable" not in r):
+            out[(r["M"], "dp", 1.0)] = dict(r, reused_from="the threads=2 runs of § 2 threads vs 1 "
+                                                           "(2 = the default on this machine)")
+    for r in extra.get("cache_rows") or []:
+        if r.get("cache") == "warm" and "error" not in r:
+            out[(r["M"], "ipopt_default", None)] = dict(r, reused_from="the warm runs of § cold vs warm code cache")
+    return out
+
+
+def big_knots(M: int) -> tuple[int, int]:
+    """knot_every of the M-point run (the 10,000-point file's, scaled with M) and of its 10× coarser reference."""
+    from .cases import file_knot_every
+
+    k = max(1, round(file_knot_every(10000) * M / 10000))
+    return k, 10 * k
+
+
+def big_section(args, limits, log, cache: str) -> list[dict]:
+    """The generated M-point path (default 100,000), IPOPT with the file defaults, vs its 10× coarser-knot twin."""
+    M = args.big_m
+    k, k_ref = big_knots(M)
+    big_limits = {"max_s": args.max_big_s, "max_rss_gb": min(args.max_big_rss_gb, limits["max_rss_gb"])}
+    rows = []
+    for role, knots, n in (("run", k, args.big_repeats), ("reference", k_ref, 1)):
+        if role == "reference" and ("error" in rows[0] or "unavailable" in rows[0]):
+            rows.append({"section": "big", "role": role, "M": M, "knot_every": knots, "method": "IPOPT",
+                         "options": f"knot_every={knots}", "config": "ipopt_big_reference", "repeats": 0,
+                         "note": "not run: the main run failed"})
+            break
+        cfg = {"kind": "path", "M": M, "method": "ipopt_default", "big_knot_every": knots}
+        runs = _repeat(cfg, n, log, f"big M={M} {role} knot_every={knots}",
+                       env_extra={"NLPPLAN_CACHE_DIR": cache}, **big_limits)
+        row = aggregate_path(dict(cfg, label="IPOPT", options=f"file defaults of {PATH_FILES[10000]}, "
+                                  f"knot_every={knots}", config=f"ipopt_big_{role}"), runs)
+        row.update({"section": "big", "role": role, "knot_every": knots,
+                    "limits": f"killed above {big_limits['max_s']:.0f} s or {big_limits['max_rss_gb']:.0f} GB"})
+        rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="nlpplan benchmarks (see bench/run.py)")
@@ -240,7 +384,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "results"), help="folder for the result files")
     ap.add_argument("--max-child-s", type=float, default=900.0, help="kill a configuration after this long")
     ap.add_argument("--max-rss-gb", type=float, default=16.0, help="kill a configuration above this RSS")
-    ap.add_argument("--only", default="", help="comma list of sections: path,dwell,build,core (default all)")
+    ap.add_argument("--only", default="",
+                    help="comma list of sections: " + ",".join(SECTIONS) + " (default all)")
     ap.add_argument("--ms", default="", help="comma list of path sizes M instead of the default set")
     ap.add_argument("--skip-dp01", action="store_true", help="skip DP at 0.1° (the slowest rows)")
     ap.add_argument("--no-codegen", action="store_true",
@@ -251,12 +396,23 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", default="", help="raw JSON of an earlier run: add a before/after table")
     ap.add_argument("--spot-check", default="",
                     help="raw JSON of a partial re-run (e.g. after library edits): add a comparison table")
+    ap.add_argument("--cache-m", type=int, default=10000, choices=sorted(m for m in PATH_FILES if m >= 1000),
+                    help="section cache: the shipped M-point file solved on a cold and a warm code cache")
+    ap.add_argument("--threads-m", type=int, default=10000, choices=sorted(m for m in PATH_FILES if m >= 1000),
+                    help="section threads: path size for 1 vs 2 threads")
+    ap.add_argument("--big-m", type=int, default=100_000, help="section big: points of the generated path")
+    ap.add_argument("--big-repeats", type=int, default=1, help="section big: processes of the main run (median)")
+    ap.add_argument("--max-big-s", type=float, default=240.0, help="section big: kill a run after this long")
+    ap.add_argument("--max-big-rss-gb", type=float, default=9.0, help="section big: kill a run above this RSS")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         child_main(args.child)
         return 0
-    sections = set(filter(None, args.only.split(","))) or {"path", "dwell", "build", "core"}
+    sections = set(filter(None, args.only.split(","))) or set(SECTIONS)
+    if sections - set(SECTIONS):
+        ap.error(f"--only: unknown section(s) {', '.join(sorted(sections - set(SECTIONS)))}; "
+                 f"choose from {','.join(SECTIONS)}")
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.report_only:  # re-render the reports from the raw numbers of the last run
@@ -265,7 +421,7 @@ def main(argv=None) -> int:
         saved.compare = args.compare
         saved.spot_check = args.spot_check
         write_results(out_dir, raw["info"], saved, raw["path_rows"], raw["dwell_rows"], raw["build_rows"],
-                      raw["core_rows"], raw["total_s"])
+                      raw["core_rows"], raw["total_s"], extra=issue20_rows(raw))
         return 0
     started = time.perf_counter()
     info = machine_info()
@@ -284,6 +440,11 @@ def main(argv=None) -> int:
     run_child({"kind": "build", "problem": "bonnet_point.toml"}, **limits)
 
     path_rows, dwell_rows, build_rows, core_rows = [], [], [], []
+    extra = {key: None for key in ISSUE20_KEYS}  # None: section not run ("not measured")
+    section_s = {}
+    if args.quick and not args.only:  # --quick: M <= 100 only, so none of issue 20's dense sections
+        sections -= {"cache", "threads", "big"}
+    t_section = time.perf_counter()
     if "build" in sections:
         for prob in ("milling_path.toml", "bonnet_point.toml"):
             tmp = tempfile.mkdtemp(prefix="nlpplan_cold_cache_")
@@ -296,12 +457,48 @@ def main(argv=None) -> int:
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
 
+        section_s["build"] = time.perf_counter() - t_section
+
+    tmp_dirs: list[str] = []
+    warm_cache, filled = None, set()
+    try:
+        if "cache" in sections:
+            t_section = time.perf_counter()
+            extra["cache_rows"], warm_cache = cache_section(args, limits, log, tmp_dirs)
+            if warm_cache is not None:
+                filled.add(args.cache_m)
+            section_s["cache"] = time.perf_counter() - t_section
+        for name, fn in (("threads", threads_section), ("big", big_section)):
+            if name not in sections:
+                continue
+            t_section = time.perf_counter()
+            if warm_cache is None:
+                warm_cache = tempfile.mkdtemp(prefix="nlpplan_cache20_")
+                tmp_dirs.append(warm_cache)
+            fill_m = args.threads_m if name == "threads" else args.cache_m
+            if fill_m not in filled:  # a folder the shipped file's solve has filled (untimed)
+                fill_cache(fill_m, warm_cache, log, limits)
+                filled.add(fill_m)
+            extra[f"{name}_rows"] = fn(args, limits, log, warm_cache)
+            section_s[name] = time.perf_counter() - t_section
+    finally:
+        for tmp in tmp_dirs:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    reuse = reusable_rows(extra, info)
+    t_section = time.perf_counter()
     if "path" in sections:
         codegen = has_codegen and not args.no_codegen
         codegen_cache = tempfile.mkdtemp(prefix="nlpplan_nlp_cache_") if codegen else None
         compiled_m = set()
         for cfg in path_configs(Ms, args.repeats, skip_dp01_m5=False, codegen=codegen):
             if args.skip_dp01 and cfg["method"] == "dp" and cfg["step"] == 0.1:
+                continue
+            key = (cfg["M"], cfg.get("config", cfg["method"]), cfg.get("step"))
+            if key in reuse:  # the same configuration already measured (3 processes) by an issue 20 section
+                path_rows.append(dict(reuse[key], section="path", method=cfg["label"], options=cfg["options"],
+                                      config=cfg.get("config", cfg["method"])))
+                log(f"M={cfg['M']} {cfg['label']} {cfg['options']}: {reuse[key]['reused_from']}")
                 continue
             env_extra = None
             if cfg.get("codegen") and codegen_cache:
@@ -335,6 +532,8 @@ def main(argv=None) -> int:
         if codegen_cache:
             shutil.rmtree(codegen_cache, ignore_errors=True)
 
+    section_s["path"] = time.perf_counter() - t_section
+    t_section = time.perf_counter()
     if "dwell" in sections:
         for method in ("ipopt", "pso", "grid"):
             runs = [run_child({"kind": "dwell", "method": method, "inner": max(5, args.dwell_inner),
@@ -353,7 +552,9 @@ def main(argv=None) -> int:
                             "load_start": median([r["loadavg_start"] for r in ok]),
                             "source_digests": sorted({r.get("source_digest") for r in ok if r.get("source_digest")}),
                             "build_s": median([r["timings"].get("build") for r in ok]),
-                            "solve_s": median([r["timings"].get("solve") for r in ok])})
+                            "solve_s": median([r["timings"].get("solve") for r in ok]),
+                            "compile_s": median([r["timings"].get("compile") for r in ok]),
+                            "first_compile_s": median([r.get("first_timings", {}).get("compile") for r in ok])})
                 for key in ("coarse_nodes", "ipopt_f_calls", "ipopt_grad_f_calls", "ipopt_jac_g_calls",
                             "ipopt_hess_calls", "starts"):
                     if key in ok[0]:
@@ -369,6 +570,8 @@ def main(argv=None) -> int:
             dwell_rows.append(row)
             log(f"dwell {method}: {row.get('wall_median_s', float('nan')) * 1e3:.2f} ms median")
 
+    section_s["dwell"] = time.perf_counter() - t_section
+    t_section = time.perf_counter()
     if "core" in sections:
         for jit in ("1", "0"):
             runs = [run_child({"kind": "core", "N": args.core_n}, env_extra={"NLPPLAN_JIT": jit}, **limits)
@@ -385,20 +588,23 @@ def main(argv=None) -> int:
                 row["function_class"] = ok[0]["function_class"]
                 row["finite_fraction"] = ok[0]["finite_fraction"]
                 row["spread_us"] = max(r["us_per_config"] for r in ok) - min(r["us_per_config"] for r in ok)
+                row["source_digests"] = sorted({r.get("source_digest") for r in ok if r.get("source_digest")})
             else:
                 row["error"] = runs[0]["error"]
             core_rows.append(row)
             log(f"core {row['mode']}: {row.get('us_per_config', float('nan')):.3f} µs/config")
 
+    section_s["core"] = time.perf_counter() - t_section
     total = time.perf_counter() - started
+    info["section_s"] = {k: v for k, v in section_s.items() if k in sections}
     info["source_digest_end"] = source_digest()
     info["loadavg_end"] = os.getloadavg()
-    all_runs = path_rows + dwell_rows + build_rows
+    all_runs = path_rows + dwell_rows + build_rows + [r for rows in extra.values() if rows for r in rows]
     info["child_loads"] = [r.get("load_start") for r in all_runs if r.get("load_start") is not None]
     raw = {"info": info, "args": vars(args), "path_rows": path_rows, "dwell_rows": dwell_rows,
-           "build_rows": build_rows, "core_rows": core_rows, "total_s": total}
+           "build_rows": build_rows, "core_rows": core_rows, "total_s": total, **extra}
     Path(args.raw).write_text(json.dumps(raw, indent=1, default=str))
-    write_results(out_dir, info, args, path_rows, dwell_rows, build_rows, core_rows, total)
+    write_results(out_dir, info, args, path_rows, dwell_rows, build_rows, core_rows, total, extra=extra)
     log(f"done in {total / 60:.1f} min; wrote {out_dir}/benchmarks*.md/.csv")
     return 0
 
