@@ -238,7 +238,8 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
     L.append("")
     L.append("IPOPT rows: *solve* is IPOPT alone; *end-to-end* includes the DP that warm-starts it (its wall time in "
              "brackets; with `knot_every` the DP runs on every 10th point and `ipopt` interpolates between the "
-             "knots, which is included in end-to-end). DP 0.1° and everything at M = 10000 ran once (runs column). "
+             "knots, which is included in end-to-end). DP 0.1° and everything at M = 10000 ran once (runs column), "
+             "except the rows taken from issue 20's sections (notes below). "
              "Every IPOPT row passes `codegen` and `knot_every` explicitly, except *file defaults*, which is "
              "`nlpplan.solve(problem, \"ipopt\")` with the shipped file's `[methods.ipopt]`. *compile* = "
              "`sol.timings[\"compile\"]` (generating and compiling C; 0 on a warm cache; – where the library "
@@ -917,6 +918,10 @@ def threads_section_text(extra, info) -> list[str]:
                  f"{fmt(r.get('build_s'))} | {fmt(r.get('solve_s'))} | {fmt(r['e2e_s'])} | {r['objective_um']:.6f} | "
                  f"{fmt(r['peak_rss_mb'])} | {r['repeats']} |")
     L.append("")
+    if any(_ok(r) and r.get("repeats") == 1 for r in rows):
+        L.append("Rows with 1 run: their first run took longer than `--threads-slow-s` (default 40 s), so each thread "
+                 "count ran in one process only, to keep the run's time budget.")
+        L.append("")
     for measure in ("IPOPT callbacks", "DP 1° ladder build"):
         one, two = _find(rows, measure=measure, threads=1), _find(rows, measure=measure, threads=2)
         if _ok(one) and _ok(two) and one.get("value_s") and two.get("value_s"):

@@ -310,10 +310,19 @@ def threads_section(args, limits, log, cache: str) -> list[dict]:
     rows = []
     for measure, cfg in (("IPOPT callbacks", {"kind": "path", "M": M, "method": "ipopt_default"}),
                          ("DP 1° ladder build", {"kind": "path", "M": M, "method": "dp", "step": 1.0})):
+        repeats = args.repeats
         for threads in (1, 2):
             c = dict(cfg, threads=threads)
-            runs = _repeat(c, args.repeats, log, f"threads M={M} {measure} threads={threads}",
+            runs = _repeat(c, 1, log, f"threads M={M} {measure} threads={threads}",
                            env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
+            first = runs[0]
+            if threads == 1 and first.get("process_wall_s", 0) > args.threads_slow_s and "e2e_s" in first:
+                repeats = 1  # too slow for 3 processes per thread count within the run's budget
+                log(f"threads M={M} {measure}: {first['process_wall_s']:.0f} s per run > {args.threads_slow_s:.0f} s, "
+                    "so one process per thread count")
+            if repeats > 1 and "e2e_s" in first:
+                runs += _repeat(c, repeats - 1, log, f"threads M={M} {measure} threads={threads} (more)",
+                                env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
             row = aggregate_path(dict(c, label="IPOPT" if measure.startswith("IPOPT") else "DP",
                                       options=f"threads={threads}", config=f"{cfg['method']}_threads"), runs)
             row.update({"section": "threads", "measure": measure, "threads": threads})
@@ -357,10 +366,17 @@ def big_section(args, limits, log, cache: str) -> list[dict]:
     big_limits = {"max_s": args.max_big_s, "max_rss_gb": min(args.max_big_rss_gb, limits["max_rss_gb"])}
     rows = []
     for role, knots, n in (("run", k, args.big_repeats), ("reference", k_ref, 1)):
+        why_not = None
         if role == "reference" and ("error" in rows[0] or "unavailable" in rows[0]):
+            why_not = "not run: the main run failed"
+        elif role == "reference" and rows[0].get("process_wall_s", 0) > big_limits["max_s"] / 2:
+            why_not = (f"not run: the main run took {rows[0]['process_wall_s']:.0f} s "
+                       f"(> {big_limits['max_s'] / 2:.0f} s, half the watchdog), to keep the run's time budget")
+        if why_not:
             rows.append({"section": "big", "role": role, "M": M, "knot_every": knots, "method": "IPOPT",
                          "options": f"knot_every={knots}", "config": "ipopt_big_reference", "repeats": 0,
-                         "note": "not run: the main run failed"})
+                         "note": why_not})
+            log(f"big M={M} reference: {why_not}")
             break
         cfg = {"kind": "path", "M": M, "method": "ipopt_default", "big_knot_every": knots}
         runs = _repeat(cfg, n, log, f"big M={M} {role} knot_every={knots}",
@@ -400,6 +416,8 @@ def main(argv=None) -> int:
                     help="section cache: the shipped M-point file solved on a cold and a warm code cache")
     ap.add_argument("--threads-m", type=int, default=10000, choices=sorted(m for m in PATH_FILES if m >= 1000),
                     help="section threads: path size for 1 vs 2 threads")
+    ap.add_argument("--threads-slow-s", type=float, default=40.0,
+                    help="section threads: one process per thread count when a run takes longer than this")
     ap.add_argument("--big-m", type=int, default=100_000, help="section big: points of the generated path")
     ap.add_argument("--big-repeats", type=int, default=1, help="section big: processes of the main run (median)")
     ap.add_argument("--max-big-s", type=float, default=240.0, help="section big: kill a run after this long")
