@@ -330,6 +330,8 @@ def dwell_section(dwell_rows, args) -> list[str]:
             L.append(f"| {r['method']} | error: {r['error']} |||||||||")
             continue
         first = f"{r['first_solve_s'] * 1e3:.0f}"
+        if r.get("first_compile_s") is not None:  # sol.timings["compile"] of that first solve
+            first += f" (compile {r['first_compile_s'] * 1e3:.0f})"
         if r["method"] == "ipopt":  # issue 20's target
             first += f" (target ≤ 100: {'met' if r['first_solve_s'] <= 0.1 else '**missed**'})"
         L.append(f"| {r['method']} | {r['wall_median_s'] * 1e3:.2f} | {r['wall_min_s'] * 1e3:.2f} | {first} | "
@@ -908,15 +910,18 @@ def threads_section_text(extra, info) -> list[str]:
              f"`t_wall_nlp_*` timers (f, g, ∇f, Jacobian, Hessian of the Lagrangian) over the solve's IPOPT runs, "
              f"file defaults; *DP 1° ladder build* = `sol.timings[\"build\"]` of `solve(p, \"dp\", gamma_step_deg=1)`.")
     L.append("")
-    L.append("| measure | threads | time (s) | compile (s) | build (s) | solve (s) | end to end (s) | objective (µm) | peak mem (MB) | runs |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| measure | threads | time (s) | compile (s) | build (s) | solve (s) | end to end (s) | objective (µm) | peak mem (MB) | load avg at start | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if not _ok(r):
-            L.append(f"| {r['measure']} | {r['threads']} | {_failed(r)} | | | | | | | {r.get('repeats', 0)} |")
+            L.append(f"| {r['measure']} | {r['threads']} | {_failed(r)} | | | | | | | | {r.get('repeats', 0)} |")
             continue
         L.append(f"| {r['measure']} | {r['threads']} | {fmt(r.get('value_s'))} | {fmt(r.get('compile_s'))} | "
                  f"{fmt(r.get('build_s'))} | {fmt(r.get('solve_s'))} | {fmt(r['e2e_s'])} | {r['objective_um']:.6f} | "
-                 f"{fmt(r['peak_rss_mb'])} | {r['repeats']} |")
+                 f"{fmt(r['peak_rss_mb'])} | {fmt(r.get('load_start'), 2)} | {r['repeats']} |")
+    L.append("")
+    L.append("A second thread only helps when the second core is free: compare the load average at the start of "
+             "each row (1-min, whole machine) before reading the ratio.")
     L.append("")
     if any(_ok(r) and r.get("repeats") == 1 for r in rows):
         L.append("Rows with 1 run: their first run took longer than `--threads-slow-s` (default 40 s), so each thread "

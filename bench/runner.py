@@ -8,6 +8,7 @@ import math
 import os
 import platform
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -32,6 +33,14 @@ def issue20_rows(raw: dict) -> dict:
     return {key: raw.get(key) for key in ISSUE20_KEYS}
 
 
+def _kill_group(proc) -> None:
+    """SIGKILL the child's process group (the child and e.g. its C compiler)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except OSError:
+        proc.kill()
+
+
 def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rss_gb: float) -> dict:
     """Run one configuration in a fresh process; its result plus peak RSS (MB) and wall time."""
     env = dict(os.environ)
@@ -40,8 +49,9 @@ def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rs
     err_f = tempfile.TemporaryFile(mode="w+")
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
+    # its own process group, so that a kill also ends what the child started (a C compiler)
     proc = subprocess.Popen([sys.executable, str(RUN_SCRIPT), "--child", json.dumps(spec)],
-                            stdout=out_f, stderr=err_f, env=env, cwd=str(ROOT))
+                            stdout=out_f, stderr=err_f, env=env, cwd=str(ROOT), start_new_session=True)
     killed = None
     peak_polled = 0.0
     while True:
@@ -57,12 +67,12 @@ def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rs
                         peak_polled = max(peak_polled, rss)
                         if rss > max_rss_gb * 1024 and killed is None:
                             killed = f"killed: RSS {rss / 1024:.1f} GB > {max_rss_gb} GB"
-                            proc.kill()
+                            _kill_group(proc)
         except OSError:
             pass
         if elapsed > max_s and killed is None:
             killed = f"killed: {elapsed:.0f} s > {max_s:.0f} s"
-            proc.kill()
+            _kill_group(proc)
         time.sleep(0.05)
     proc.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - t0
