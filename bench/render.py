@@ -382,10 +382,10 @@ def _build_and_core(L, build_rows, core_rows, args):
                  "its derivatives in CasADi's virtual machine (see §1 breakdown) unless `codegen=True`.")
         if nlp_rows:
             L.append("")
-            L.append("IPOPT `codegen=True` (the library generates C for the whole NLP — objective, constraints, "
-                     "gradient, Jacobian, Hessian — compiles it with -O1 and caches it per problem structure and M): "
-                     "the one-time cold compile, measured in a fresh cache folder with a 1-iteration solve; the "
-                     "timed codegen rows of §1 then load it from that folder.")
+            L.append("IPOPT `codegen=True`: the one-time cold compile of the C code it generates, per M, measured "
+                     "in a fresh cache folder with a 1-iteration solve (the timed codegen rows of §1 then load it "
+                     "from that folder). Before issue 20 this was C for the whole NLP, compiled per M; with "
+                     "per-point compiled derivatives it should no longer grow with M (and this warm-up is cheap).")
             L.append("")
             L.append("| M | NLP build incl. code generation + gcc (s) | whole child (s) | peak mem (MB) |")
             L.append("|---|---|---|---|")
