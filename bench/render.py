@@ -387,10 +387,11 @@ def _build_and_core(L, build_rows, core_rows, args):
                      "from that folder). Before issue 20 this was C for the whole NLP, compiled per M; with "
                      "per-point compiled derivatives it should no longer grow with M (and this warm-up is cheap).")
             L.append("")
-            L.append("| M | NLP build incl. code generation + gcc (s) | whole child (s) | peak mem (MB) |")
-            L.append("|---|---|---|---|")
+            L.append("| M | compile: code generation + gcc (s) | NLP build (s) | whole child (s) | peak mem (MB) |")
+            L.append("|---|---|---|---|---|")
             for r in nlp_rows:
-                L.append(f"| {r['M']} | {fmt(r['main']['timings'].get('build'))} | {fmt(r['process_wall_s'])} | "
+                t = r["main"]["timings"]  # before issue 20, "build" included the compile
+                L.append(f"| {r['M']} | {fmt(t.get('compile'))} | {fmt(t.get('build'))} | {fmt(r['process_wall_s'])} | "
                          f"{fmt(r['peak_rss_mb'])} |")
     # ---- core summary
     jit = next((r for r in core_rows if r.get("jit") == "1" and "us_per_config" in r), None)

@@ -539,7 +539,9 @@ def main(argv=None) -> int:
                               "cache": "cold NLP codegen (ipopt codegen=True)"})
                     build_rows.append(r)
                     log(f"M={cfg['M']} NLP codegen cold compile: "
-                        + (r["error"] if "error" in r else f"{r['main']['timings'].get('build', 0):.1f} s"))
+                        + (r["error"] if "error" in r else
+                           f"compile {r['main']['timings'].get('compile', float('nan')):.1f} s, "
+                           f"build {r['main']['timings'].get('build', 0):.1f} s"))
             if cfg.get("skip"):
                 row = {"section": "path", "M": cfg["M"], "method": cfg["label"], "options": cfg["options"],
                        "config": cfg.get("config", cfg["method"]), "repeats": 0,
