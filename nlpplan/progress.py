@@ -12,17 +12,19 @@ from typing import Callable
 
 _listener: Callable[[str, int, int], None] | None = None
 _last = 0.0
+_last_stage: str | None = None
 
 
 def update(stage: str, done: int, total: int) -> None:
-    """Report ``done`` of ``total`` steps of ``stage`` (throttled to ~10 updates per second)."""
-    global _last
+    """Report ``done`` of ``total`` steps of ``stage`` (throttled to ~10 updates per second;
+    the first update of a new stage and the last of each are always passed on)."""
+    global _last, _last_stage
     if _listener is None:
         return
     now = time.monotonic()
-    if done < total and now - _last < 0.1:
+    if done < total and now - _last < 0.1 and stage == _last_stage:
         return
-    _last = now
+    _last, _last_stage = now, stage
     _listener(stage, done, total)
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import nlpplan
+from nlpplan import progress
 from nlpplan.model import codegen
 from nlpplan.planning.ladder import transition_bounds
 from nlpplan.planning.problem import CustomConstraint
@@ -167,8 +168,15 @@ def test_without_a_compiler_the_virtual_machine_gives_the_same_plan(monkeypatch)
 @needs_compiler
 def test_the_compile_does_not_depend_on_the_number_of_points(tmp_path, monkeypatch):
     monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path))
-    short = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "ipopt")
-    assert short.timings["compile"] > 0  # an empty cache: compiled once
+    monkeypatch.setattr(codegen, "_loaded", {})  # forget libraries loaded earlier in this process
+    stages = []
+    with progress.reporting(lambda stage, done, total: stages.append((stage, done, total))):
+        short = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "ipopt")
+    assert short.timings["compile"] > 0  # an empty cache: compiled once, and said so while it ran
+    assert any(s.startswith("compiling the per-point derivatives") and "once" in s and d == 0 for s, d, _ in stages)
+    parts = sum(v for k, v in short.timings.items() if k != "total")
+    assert parts == pytest.approx(short.timings["total"], rel=1e-9)  # compile is apart, not extra
+    assert min(short.timings.values()) >= 0
     libraries = sorted(f.name for f in tmp_path.glob("nlp_*.so"))
     assert len(libraries) == len(path_nlp.CODE_FILES)
     longer = problem_variant(tmp_path, "milling_path.toml", [("points = 5", "points = 23")])

@@ -27,6 +27,14 @@ import casadi as ca
 _FLAGS = ["-O2", "-shared", "-fPIC"]
 _warned = False
 _loaded: dict[str, ca.Function] = {}
+#: Seconds this process spent running the C compiler (see :func:`seconds_compiling`).
+_compiling = [0.0]
+
+
+def seconds_compiling() -> float:
+    """Seconds this process has spent compiling generated C so far (a clock that only runs
+    while the compiler does: the difference over a call is that call's compile time)."""
+    return _compiling[0]
 
 
 def compiler() -> str | None:
@@ -67,22 +75,41 @@ def compiled(fn: ca.Function) -> ca.Function:
     folder = cache_dir()
     lib = folder / f"{name}_{digest}.so"
     if not lib.exists():
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        gen.add(fn)
-        source = gen.dump()
+        import time
+
+        from .. import progress
+
+        stage = f"compiling {name} to C (once; cached)"
+        progress.update(stage, 0, 1)
+        t0 = time.perf_counter()
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                src = Path(tmp) / f"{name}.c"
-                src.write_text(source)
-                out = Path(tmp) / lib.name
-                subprocess.run([cc, *_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
-                               capture_output=True, timeout=600)
-                os.replace(out, lib)
-        except (OSError, subprocess.SubprocessError) as exc:
-            _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
-                      "back to CasADi's virtual machine (correct, but slower)")
-            return fn
+            return _compile_one(fn, name, lib, digest, cc)
+        finally:
+            _compiling[0] += time.perf_counter() - t0
+            progress.update(stage, 1, 1)
+    ext = ca.external(name, str(lib))
+    _loaded[digest] = ext
+    return ext
+
+
+def _compile_one(fn: ca.Function, name: str, lib: Path, digest: str, cc: str) -> ca.Function:
+    """Generate, compile and load ``fn`` as ``lib``; ``fn`` itself when compiling fails (said once)."""
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    gen.add(fn)
+    source = gen.dump()
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+            src = Path(tmp) / f"{name}.c"
+            src.write_text(source)
+            out = Path(tmp) / lib.name
+            subprocess.run([cc, *_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
+                           capture_output=True, timeout=600)
+            os.replace(out, lib)
+    except (OSError, subprocess.SubprocessError) as exc:
+        _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
+                  "back to CasADi's virtual machine (correct, but slower)")
+        return fn
     ext = ca.external(name, str(lib))
     _loaded[digest] = ext
     return ext
@@ -153,8 +180,10 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
         except (OSError, subprocess.SubprocessError) as exc:
             _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
                       "back to CasADi's virtual machine (correct, but slower)")
+            _compiling[0] += time.perf_counter() - t0
             return None, time.perf_counter() - t0
         spent = time.perf_counter() - t0
+        _compiling[0] += spent
     loaded = {}
     for group, (names, _) in layout.items():
         for name in names:

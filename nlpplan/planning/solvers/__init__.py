@@ -52,5 +52,35 @@ def solve(problem, method: str = "ipopt", **options):
     checked = check_options(method, METHODS[method], merged)
     # ``threads``: every batched evaluation inside this call (ladder screens, the warm start's
     # DP, IPOPT's per-point blocks) uses the same count; results do not depend on it.
+    from ...model.codegen import seconds_compiling
+
+    compiling = seconds_compiling()
     with problem.compiled().threads_used(checked.get("threads")):
-        return METHODS[method](problem, **checked)
+        solution = METHODS[method](problem, **checked)
+    _compile_apart(solution.timings, seconds_compiling() - compiling)
+    return solution
+
+
+#: Where a method spends time that may include compiling generated C (first use of a function).
+_PHASES_THAT_COMPILE = ("warm_start", "build", "check", "solve")
+
+
+def _compile_apart(timings: dict, spent: float) -> None:
+    """Report the C compile of this call as ``timings["compile"]`` (summary.json, reports).
+
+    ``spent`` is measured exactly (the compiler's wall time in this call). IPOPT already counts
+    the compile of its NLP blocks; the screens compiled on first use (point_screen,
+    point_check, ...) ran inside a warm start, a ladder build or the re-check, so their seconds
+    move from those phases, in that order (compiles happen at a phase's start), to ``compile``.
+    The total is unchanged and no phase goes below zero.
+    """
+    extra = spent - timings.get("compile", 0.0)
+    timings.setdefault("compile", 0.0)
+    for phase in _PHASES_THAT_COMPILE:
+        if extra <= 1e-9:
+            break
+        moved = min(extra, timings.get(phase, 0.0))
+        if moved > 0:
+            timings[phase] -= moved
+            timings["compile"] += moved
+            extra -= moved
