@@ -26,6 +26,15 @@ from conftest import PROBLEMS, problem_variant
 needs_compiler = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def fresh_code_cache(tmp_path_factory):
+    """This module compiles into its own cache: a library built from older block definitions
+    elsewhere on the machine can never stand in for the code under test."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path_factory.mktemp("nlp_code_cache")))
+        yield
+
+
 def reference_nlp(comp, M, finite, objective_scale, timed=None):
     """The NLP as one CasADi expression graph (automatic derivatives of everything)."""
     X = ca.MX.sym("Q", 6, M)
@@ -89,7 +98,6 @@ def test_every_derivative_equals_automatic_differentiation_of_the_whole_nlp(labe
     if codegen_on and codegen.compiler() is None:
         pytest.skip("no C compiler on this machine")
     p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
-    M = p.n_points
     finite = np.isfinite(transition_bounds(p)[:, :6])
     if drop:  # a pass boundary (segment 1 unbounded) and some joints without a finite bound
         finite = finite.copy()
@@ -173,7 +181,7 @@ def test_the_compile_does_not_depend_on_the_number_of_points(tmp_path, monkeypat
     with progress.reporting(lambda stage, done, total: stages.append((stage, done, total))):
         short = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "ipopt")
     assert short.timings["compile"] > 0  # an empty cache: compiled once, and said so while it ran
-    assert any(s.startswith("compiling the per-point derivatives") and "once" in s and d == 0 for s, d, _ in stages)
+    assert any(s.startswith("compiling the NLP's per-point C code") and "once" in s and d == 0 for s, d, _ in stages)
     parts = sum(v for k, v in short.timings.items() if k != "total")
     assert parts == pytest.approx(short.timings["total"], rel=1e-9)  # compile is apart, not extra
     assert min(short.timings.values()) >= 0
@@ -253,7 +261,9 @@ def test_threaded_ladder_screens_and_dp_agree_bit_for_bit_with_serial():
     one = nlpplan.solve(p, "dp", gamma_step_deg=2.0, threads=1)
     two = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "dp", gamma_step_deg=2.0, threads=2)
     assert np.array_equal(one.q, two.q) and one.fun == two.fun
-    assert comp.threads is None  # the option applies to that call only
+    from nlpplan import cores
+
+    assert cores._THREADS.get() is None  # the option applies to that call only
 
 
 def test_threads_option_is_validated():
@@ -263,11 +273,40 @@ def test_threads_option_is_validated():
             nlpplan.solve(p, "dp", threads=bad)
 
 
+@needs_compiler
 def test_compiled_blocks_and_the_virtual_machine_give_identical_iterates():
     """``codegen = false`` runs the same per-point functions in CasADi's VM: the same plan, bit for bit."""
     p = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml")
+    assert path_nlp.point_blocks(p.compiled()).compiled  # really C on one side
     warm = nlpplan.solve(p, "dp")
     compiled = nlpplan.solve(p, "ipopt", warm_solution=warm, codegen=True)
     vm = nlpplan.solve(p, "ipopt", warm_solution=warm, codegen=False)
     assert compiled.nit == vm.nit and compiled.fun == vm.fun
     assert np.array_equal(compiled.q, vm.q)
+
+
+def test_the_threads_option_reaches_every_evaluation_of_the_call(monkeypatch):
+    """Also the problems a method derives: the DP on knots of a decimated problem, IPOPT's
+    warm-start DP (a CompiledProblem of their own)."""
+    from nlpplan.planning.problem import CompiledProblem
+
+    seen = []
+    runner, mapped = CompiledProblem._runner, path_nlp._mapped
+    monkeypatch.setattr(CompiledProblem, "_runner",
+                        lambda self, name, width, threads=1: seen.append(("screen", threads))
+                        or runner(self, name, width, threads))
+    monkeypatch.setattr(path_nlp, "_mapped",
+                        lambda fn, M, threads: seen.append(("nlp", threads)) or mapped(fn, M, threads))
+    p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    for threads in (1, 2):
+        seen.clear()
+        nlpplan.solve(p, "ipopt", knot_every=2, gamma_step_deg=5.0, threads=threads)
+        assert {kind for kind, _ in seen} == {"screen", "nlp"}
+        widths = {t for kind, t in seen if kind == "nlp"}
+        assert widths == {threads}, (threads, seen)
+        # a screen narrower than two points per thread runs serially; none runs wider
+        assert {t for kind, t in seen if kind == "screen"} <= {1, threads}
+        if threads == 2:
+            assert ("screen", 2) in seen
+        else:
+            assert {t for _, t in seen} == {1}

@@ -415,7 +415,7 @@ def motion_columns(problem, solution: Solution, points: np.ndarray) -> dict:
 # input checks
 # ---------------------------------------------------------------------------------------------
 #: Timing keys shown apart from a method's own time: work another method did and this one
-#: reused (borrowed), and the one-off C compile of the NLP's per-point blocks (0 from the cache).
+#: reused (borrowed), and the one-off compile of generated C (0 from the cache).
 BORROWED_TIMINGS = {"warm_start": "warm start", "shared_ladder": "shared ladder",
                     "compile": "compile, once"}
 
@@ -1502,8 +1502,9 @@ def _report_markdown(summary: dict, plots: list, display: str) -> str:
     if any(timing_parts(e["timings_s"])[1] for e in methods.values() if e["timings_s"]):
         lines += ["Times in seconds: the total, and in brackets the part another method's work "
                   "contributed (the DP warm start of IPOPT, the ladder greedy shares with the DP), "
-                  "the one-off compile of the NLP's per-point C code (cached for every later path "
-                  "of this problem), plus the method's own build, solve and re-check.", ""]
+                  "the one-off compile of generated C code (the NLP's per-point blocks, the screens; "
+                  "cached for every later path of this problem), plus the method's own build, solve "
+                  "and re-check.", ""]
     partial = [m for m, e in methods.items() if e["type"] == "solution" and not e["comparable"]
                and e["points_solved"]]
     if partial:

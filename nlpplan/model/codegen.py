@@ -87,7 +87,11 @@ def compiled(fn: ca.Function) -> ca.Function:
         finally:
             _compiling[0] += time.perf_counter() - t0
             progress.update(stage, 1, 1)
-    ext = ca.external(name, str(lib))
+    try:
+        ext = ca.external(name, str(lib))
+    except RuntimeError:  # a damaged or foreign library in the cache: rebuild it
+        lib.unlink(missing_ok=True)
+        return compiled(fn)
     _loaded[digest] = ext
     return ext
 
@@ -110,13 +114,18 @@ def _compile_one(fn: ca.Function, name: str, lib: Path, digest: str, cc: str) ->
         _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
                   "back to CasADi's virtual machine (correct, but slower)")
         return fn
-    ext = ca.external(name, str(lib))
+    try:
+        ext = ca.external(name, str(lib))
+    except RuntimeError:
+        _say_once("a library nlpplan just compiled does not load: nlpplan falls back to CasADi's "
+                  "virtual machine (correct, but slower)")
+        return fn
     _loaded[digest] = ext
     return ext
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     on_compile=None):
+                     on_compile=None, _retry: bool = False):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -139,7 +148,6 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
         return None, 0.0
     folder = cache_dir()
     libs = {group: folder / f"{group}_{key}.so" for group in layout}
-    from ..cores import available_cores
     spent = 0.0
     missing = [group for group, lib in libs.items() if not lib.exists()]
     if missing:
@@ -147,36 +155,7 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
             on_compile()
         t0 = time.perf_counter()
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            functions = build()
-            with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                commands, done = [], []
-                for group in missing:
-                    names, flags = layout[group]
-                    gen = ca.CodeGenerator(f"{group}.c", {"with_header": False})
-                    for name in names:
-                        gen.add(functions[name])
-                    src = Path(tmp) / f"{group}.c"
-                    src.write_text(gen.dump())
-                    out = Path(tmp) / libs[group].name
-                    commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"],
-                                     out, libs[group]))
-                running = []
-                while commands or running:
-                    while commands and len(running) < available_cores():
-                        command, out, lib = commands.pop(0)
-                        running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
-                                                         stderr=subprocess.PIPE), out, lib))
-                    proc, out, lib = running.pop(0)
-                    _, err = proc.communicate(timeout=900)
-                    if proc.returncode != 0:
-                        last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
-                        for other, _, _ in running:
-                            other.kill()
-                        raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
-                    done.append((out, lib))
-                for out, lib in done:  # each library appears whole (a concurrent run never sees half)
-                    os.replace(out, lib)
+            _compile_groups(cc, layout, missing, libs, build())
         except (OSError, subprocess.SubprocessError) as exc:
             _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
                       "back to CasADi's virtual machine (correct, but slower)")
@@ -184,16 +163,65 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
             return None, time.perf_counter() - t0
         spent = time.perf_counter() - t0
         _compiling[0] += spent
-    loaded = {}
-    for group, (names, _) in layout.items():
-        for name in names:
-            loaded[name] = ca.external(name, str(libs[group]))
+    try:
+        loaded = {name: ca.external(name, str(libs[group])) for group, (names, _) in layout.items()
+                  for name in names}
+    except RuntimeError:  # a damaged or foreign library in the cache: rebuild it once
+        if not missing and not _retry:
+            for lib in libs.values():
+                lib.unlink(missing_ok=True)
+            functions, more = compiled_library(layout, key, build, on_compile=on_compile, _retry=True)
+            return functions, spent + more
+        _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
+                  f"CasADi's virtual machine (correct, but slower); clear {folder}")
+        return None, spent
     return loaded, spent
 
 
+def _compile_groups(cc: str, layout, missing, libs, functions) -> None:
+    """Generate and compile each missing group's C file, as many at once as there are cores."""
+    from ..cores import available_cores
+
+    folder = next(iter(libs.values())).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        commands, done, running = [], [], []
+        for group in missing:
+            names, flags = layout[group]
+            gen = ca.CodeGenerator(f"{group}.c", {"with_header": False})
+            for name in names:
+                gen.add(functions[name])
+            src = Path(tmp) / f"{group}.c"
+            src.write_text(gen.dump())
+            out = Path(tmp) / libs[group].name
+            commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"], out, libs[group]))
+        try:
+            while commands or running:
+                while commands and len(running) < available_cores():
+                    command, out, lib = commands.pop(0)
+                    running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
+                                                     stderr=subprocess.PIPE), out, lib))
+                proc, out, lib = running.pop(0)
+                _, err = proc.communicate(timeout=900)
+                if proc.returncode != 0:
+                    last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
+                    raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
+                done.append((out, lib))
+        finally:  # never leave a compiler running (a timeout or a failed sibling)
+            for proc, _, _ in running:
+                proc.kill()
+                proc.wait()
+        for out, lib in done:  # each library appears whole (a concurrent run never sees half)
+            os.replace(out, lib)
+
+
 def content_key(*parts) -> str:
-    """A cache key over ``parts`` (str or bytes; include the flags) plus CasADi's version and the platform."""
+    """A cache key over ``parts`` (str or bytes; include the flags) plus CasADi's version, the
+    platform and the machine architecture (a home folder shared by x86_64 and aarch64 hosts
+    must not load the other's libraries)."""
+    import platform
+
     digest = hashlib.sha256()
-    for part in (*parts, ca.__version__, sys.platform):
+    for part in (*parts, ca.__version__, sys.platform, platform.machine()):
         digest.update(part.encode() if isinstance(part, str) else part)
     return digest.hexdigest()[:24]

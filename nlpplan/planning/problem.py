@@ -12,7 +12,6 @@ constraints and objectives are functions of a :class:`PointContext` of symbols.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -288,7 +287,6 @@ class CompiledProblem:
         self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
                                       ["q"], ["axis_ref_pos"])
         self.parameters = problem.parameter_matrix()  # (M, PARAM_SIZE)
-        self.threads: int | None = None  # see threads_used
         self._maps: dict = {}
 
     # -- batched numeric evaluation ---------------------------------------------------------------
@@ -301,19 +299,6 @@ class CompiledProblem:
             self._maps[key] = compiled(getattr(self, name))
         return self._maps[key]
 
-    @contextlib.contextmanager
-    def threads_used(self, threads: int | None):
-        """Inside the block, :meth:`evaluate` maps over ``threads`` threads (None: every core).
-
-        ``nlpplan.solve`` wraps each method in it with the method's ``threads`` option, so the
-        ladder screens of DP/greedy/grid and every other batched evaluation use the same count.
-        """
-        previous, self.threads = self.threads, threads
-        try:
-            yield
-        finally:
-            self.threads = previous
-
     def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192,
                  threads: int | None = None) -> list[np.ndarray]:
         """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
@@ -321,13 +306,14 @@ class CompiledProblem:
         Returns one (N, n_i) array per output. The mapped function runs on fixed-size chunks
         through CasADi's zero-copy buffers (a row-major (W, n) array is the column-major (n, W)
         matrix CasADi expects), so no per-element conversion happens in Python. ``threads``
-        (default: :meth:`threads_used`'s, else every core the process may use) evaluate a chunk
-        in parallel; each row's result is the same as in a serial run, bit for bit.
+        (default: the enclosing method's ``threads`` option, else every core the process may use,
+        :mod:`nlpplan.cores`) evaluate a chunk in parallel; each row's result is the same as in a
+        serial run, bit for bit.
         """
         Q = np.asarray(Q, dtype=float)
         P = np.asarray(P, dtype=float)
         n = Q.shape[0]
-        count = resolve_threads(threads if threads is not None else self.threads)
+        count = resolve_threads(threads)
         fn = self._fast(name)
         outs = [np.zeros((n, int(fn.size1_out(i)))) for i in range(fn.n_out())]
         start = 0

@@ -50,28 +50,25 @@ def solve(problem, method: str = "ipopt", **options):
             extra = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ModelError(f"method {method!r}: unknown option {key!r}{extra}; allowed: {', '.join(allowed)}")
     checked = check_options(method, METHODS[method], merged)
-    # ``threads``: every batched evaluation inside this call (ladder screens, the warm start's
-    # DP, IPOPT's per-point blocks) uses the same count; results do not depend on it.
     from ...model.codegen import seconds_compiling
 
     compiling = seconds_compiling()
-    with problem.compiled().threads_used(checked.get("threads")):
-        solution = METHODS[method](problem, **checked)
+    solution = METHODS[method](problem, **checked)  # each honours its ``threads`` (nlpplan.cores)
     _compile_apart(solution.timings, seconds_compiling() - compiling)
     return solution
 
 
-#: Where a method spends time that may include compiling generated C (first use of a function).
-_PHASES_THAT_COMPILE = ("warm_start", "build", "check", "solve")
+#: Phases that may hold a compile not yet counted (first use of a screen while building a ladder
+#: or a warm start); the re-check counts its own (solvers/common.finish), IPOPT its NLP blocks.
+_PHASES_THAT_COMPILE = ("warm_start", "build", "solve")
 
 
 def _compile_apart(timings: dict, spent: float) -> None:
     """Report the C compile of this call as ``timings["compile"]`` (summary.json, reports).
 
-    ``spent`` is measured exactly (the compiler's wall time in this call). IPOPT already counts
-    the compile of its NLP blocks; the screens compiled on first use (point_screen,
-    point_check, ...) ran inside a warm start, a ladder build or the re-check, so their seconds
-    move from those phases, in that order (compiles happen at a phase's start), to ``compile``.
+    ``spent`` is measured exactly (the compiler's wall time in this call). IPOPT counts the
+    compile of its NLP blocks, the re-check its own; a screen compiled on first use inside a
+    warm start or a ladder build (point_screen) is moved here from that phase, in that order.
     The total is unchanged and no phase goes below zero.
     """
     extra = spent - timings.get("compile", 0.0)

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from ...errors import InfeasibleError
+from ...model.codegen import seconds_compiling
 from ..result import Solution
 from ..motion import check_motion, describe_branch_change
 from ..verify import check
@@ -17,6 +18,7 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
            extra: dict | None = None) -> Solution:
     """Re-check ``Q`` numerically and build the Solution; success needs the check to pass."""
     t0 = time.perf_counter()
+    compiling = seconds_compiling()
     timings = dict(timings or {})
     if Q is None:
         M = problem.n_points
@@ -41,7 +43,9 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
     angles = problem.angle_of(Q)
     table.insert(0, "angle", angles)
     table.insert(0, "point", np.arange(len(angles)))
-    timings["check"] = time.perf_counter() - t0
+    compiled_here = seconds_compiling() - compiling  # first use of point_check & co. compiles them
+    timings["check"] = time.perf_counter() - t0 - compiled_here
+    timings["compile"] = timings.get("compile", 0.0) + compiled_here
     timings.setdefault("total", sum(v for k, v in timings.items() if k != "total"))
     success = status in ("optimal", "feasible") and feasible
     if status in ("optimal", "feasible") and not feasible:

@@ -25,6 +25,7 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ...cores import honours_threads
 from ... import progress
 from ...errors import InfeasibleError
 from ..ladder import MOTION_ROUNDS, angle_grid, build_ladder, tighten_for_motion, transition_bounds
@@ -380,6 +381,7 @@ def coarse_grid_advice(problem, Q, angles, step: float) -> str | None:
     return None
 
 
+@honours_threads
 def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
              angle_max_deg: float = 180.0, knot_every: int = 1, threads: int | None = None, ladder=None):
     """Seed 001's DP on a γ (or α) grid of ``gamma_step_deg``.

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from ...cores import honours_threads
 from ...errors import InfeasibleError
 from ..ladder import MOTION_ROUNDS, tighten_for_motion, transition_bounds
 from .common import describe_point, feed_override_advice, finish, grid_ladder, raise_if_unreachable
@@ -55,6 +56,7 @@ def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int, wraps: b
         current = best
 
 
+@honours_threads
 def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -180.0,
                  angle_max_deg: float = 180.0, threads: int | None = None, ladder=None):
     options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,

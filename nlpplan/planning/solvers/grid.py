@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from ...cores import honours_threads
 from ...errors import ModelError
 from ..ladder import angle_grid, build_ladder, transition_bounds
 from ..tolerance import within_step
@@ -16,6 +17,7 @@ from .common import finish, raise_if_unreachable
 MAX_COMBINATIONS = 2_000_000
 
 
+@honours_threads
 def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: float = -180.0,
                angle_max_deg: float = 180.0, spin_step_deg: float | None = None,
                threads: int | None = None):

@@ -26,6 +26,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from ...cores import honours_threads
 from ...errors import InfeasibleError, ModelError
 from ...model.ik import closed_form_branches, flange_targets, has_closed_form, nearest_solutions, nearest_twin
 from ..ladder import angle_grid, ik_nodes, transition_bounds
@@ -70,7 +71,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     if log_file:
         opts["ipopt.output_file"] = log_file
         opts["ipopt.file_print_level"] = 5
-    blocks = point_blocks(comp, codegen=codegen)
+    blocks = point_blocks(comp, codegen=codegen, hessian=hessian)
     rates = None if timed is None else timed[0]
     A = linear_rows(M, finite if finite.size else np.zeros((0, 6), dtype=bool), rates)
     nlp, derivatives = assemble(blocks, M, A, objective_scale=objective_scale,
@@ -151,6 +152,7 @@ def _run_message(stats, max_iter: int) -> str:
     return f"IPOPT: {status} after {count} iterations"
 
 
+@honours_threads
 def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0, knot_every: int = 1,
                 max_iter: int = 300, tol: float = 1e-9, objective_scale: float = 1e6,
                 mu_init: float | None = 1e-6, hessian: str = "exact", linear_solver: str = "mumps",
@@ -181,6 +183,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         return _solve_dwell(problem, options, initial_q=initial_q, warm_solution=warm_solution)
     notes = []
     warm_fun = None
+    warm_compile = 0.0
     if warm_solution is not None:
         if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
             raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
@@ -201,13 +204,16 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         t_interp = time.perf_counter()
         Q0 = warm.q if knot_every == 1 else interpolate_knots(problem, warm)
         warm_fun = warm.fun if knot_every == 1 else None
-        # the warm start is the DP and, on knots, the interpolation to every point
-        warm_time = warm.timings.get("total", 0.0) + time.perf_counter() - t_interp
+        # the warm start is the DP and, on knots, the interpolation to every point; the DP's
+        # first-use compiles count as this run's compile
+        warm_compile = warm.timings.get("compile", 0.0)
+        warm_time = warm.timings.get("total", 0.0) - warm_compile + time.perf_counter() - t_interp
     else:
         from .greedy import solve_greedy
 
         warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
-        Q0, warm_fun, warm_time = warm.q, warm.fun, warm.timings.get("total", 0.0)
+        warm_compile = warm.timings.get("compile", 0.0)
+        Q0, warm_fun, warm_time = warm.q, warm.fun, warm.timings.get("total", 0.0) - warm_compile
     t1 = time.perf_counter()
     solver, lbx, ubx, lbg, ubg, p, compile_s = build_nlp(
         problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
@@ -246,7 +252,8 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         message += (f" ({rounds} re-solve{'s' if rounds > 1 else ''} with bounds tightened at the ends "
                     "of segments whose motion crossed them between the points)")
     count = None if first_count is None else first_count + extra_iterations
-    timings = {"warm_start": warm_time, "compile": compile_s, "build": t2 - t1 - compile_s, "solve": t3 - t2}
+    timings = {"warm_start": warm_time, "compile": compile_s + warm_compile, "build": t2 - t1 - compile_s,
+               "solve": t3 - t2}
     extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0}
     return finish(problem, "ipopt", Q, status=status, message=message, nit=count or 0,
                   nfev=int(stats.get("n_call_nlp_f", 0)) if count is not None else 0,
@@ -335,13 +342,14 @@ def interpolate_knots(problem, knot_solution) -> np.ndarray:
     Q[0] = Qk[0]
     knot_of = {int(k): i for i, k in enumerate(knots)}
     pass_start = problem.task.pass_starts()
-    if has_closed_form(problem.robot):  # every branch of every point at once, then a light walk
+    closed = has_closed_form(problem.robot)
+    if closed:  # every branch of every point at once, then a light walk
         branches, exists = closed_form_branches(problem.robot, flange_targets(problem.robot, T))
     for k in range(1, M):
         if pass_start[k] and k in knot_of:  # a new pass starts on the DP's posture (knots hold it)
             Q[k] = Qk[knot_of[k]]
             continue
-        if has_closed_form(problem.robot):  # nearest_solutions' rule on the precomputed branches
+        if closed:  # nearest_solutions' rule on the precomputed branches
             moved = nearest_twin(branches[k], Q[k - 1])
             dist = np.where(exists[k], np.max(np.abs(moved - Q[k - 1]), axis=1), np.inf)
             best = int(np.argmin(dist))

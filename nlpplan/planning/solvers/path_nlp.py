@@ -79,30 +79,44 @@ CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
               "nlp_grad": (("pt_grad_f",), ("-O1",))}
 
 
-def point_blocks(comp, *, codegen: bool = True) -> PointBlocks:
+def _definition_source() -> str:
+    """The source of the per-point block definitions (part of the cache key: an edit there must
+    never load a library built from the old definitions); empty where no source is shipped."""
+    import inspect
+
+    try:
+        return inspect.getsource(_symbolic_blocks)
+    except (OSError, TypeError):
+        return ""
+
+
+def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> PointBlocks:
     """The per-point functions of ``comp`` (a CompiledProblem): compiled C when possible.
 
-    Cached per problem object (``comp._maps``) and on disk by content (robot, tool, objective,
-    constraint rows), so a new path length or a new problem of the same structure compiles
-    nothing. Progress says "compiling … (once)" while the compiler runs.
+    Cached per problem object (``comp._maps``) and on disk by content (the per-point function's
+    serialisation: robot, tool, objective, constraint rows; the block definitions; the C files'
+    flags), so a new path length or a new problem of the same structure compiles nothing.
+    ``hessian = "limited-memory"`` neither builds nor compiles the Hessian block. Progress says
+    "compiling … (once)" while the compiler runs.
     """
     from ...model.codegen import compiled_library, content_key
 
-    memo = ("point_blocks", bool(codegen))
+    memo = ("point_blocks", bool(codegen), hessian == "exact")
     if memo in comp._maps:
         found = comp._maps[memo]
         return PointBlocks(found.functions, found.n_g, found.n_p, found.compiled, 0.0, found.key)
     point_nlp = comp.point_nlp
     n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), point_nlp.serialize())
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), point_nlp.serialize())
+    layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
     functions, spent = None, 0.0
     if codegen:
-        stage = "compiling the per-point derivatives to C (once; cached for every path of this problem)"
+        stage = "compiling the NLP's per-point C code (once, cached)"
 
         def say():
             progress.update(stage, 0, 1)
 
-        functions, spent = compiled_library(CODE_FILES, key, lambda: _symbolic_blocks(point_nlp), on_compile=say)
+        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp), on_compile=say)
         if spent:
             progress.update(stage, 1, 1)
     compiled = functions is not None

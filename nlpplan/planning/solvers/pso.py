@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from ...cores import honours_threads
 from ...errors import InfeasibleError, ModelError
 from ..ladder import ik_nodes
 from ..tolerance import rows_within_bounds
@@ -38,6 +39,7 @@ def evaluate_angles(problem, alphas: np.ndarray, spins: np.ndarray):
     return cost, best_q, int(q.shape[0])
 
 
+@honours_threads
 def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: float = 0.72,
               cognitive: float = 1.49, social: float = 1.49, seed: int | None = None,
               angle_min_deg: float = -180.0, angle_max_deg: float = 180.0, threads: int | None = None):
