@@ -57,8 +57,13 @@ def has_closed_form(robot) -> bool:
 
 
 def _wrap(angle):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, TWO_PI)
+    """Wrap to (-pi, pi]: ``pi - mod(pi - angle, 2 pi)``, bit for bit, with the (slow) ``mod``
+    only where ``pi - angle`` is outside [0, 2 pi) (inside, ``mod`` returns it unchanged)."""
+    y = np.pi - np.asarray(angle, dtype=float)
+    out = (y < 0.0) | (y >= TWO_PI)
+    if out.any():
+        y[out] = np.mod(y[out], TWO_PI)
+    return np.pi - y
 
 
 def _rz(theta):
@@ -120,13 +125,16 @@ def closed_form_branches(robot, T_flange: np.ndarray) -> tuple[np.ndarray, np.nd
         ratio = K / rho
         reach = np.abs(ratio) <= 1.0 + 1e-12
         acos = np.arccos(np.clip(ratio, -1.0, 1.0))
+        toward = np.arctan2(Z, X)
+        R01 = _rz(th1) @ _rx_const(robot.mdh[1, 1])  # shared by both elbows (the same product)
         for elbow in range(2):
             th3 = -phi + (acos if elbow == 0 else -acos)
-            vx = a2 + a3 * np.cos(th3) - d4 * np.sin(th3)
-            vy = a3 * np.sin(th3) + d4 * np.cos(th3)
-            th2 = np.arctan2(Z, X) - np.arctan2(vy, vx)
+            c3, s3 = np.cos(th3), np.sin(th3)
+            vx = a2 + a3 * c3 - d4 * s3
+            vy = a3 * s3 + d4 * c3
+            th2 = toward - np.arctan2(vy, vx)
             # Rotation of frame 3 in the base frame.
-            R03 = _rz(th1) @ _rx_const(robot.mdh[1, 1]) @ _rz(th2) @ _rx_const(robot.mdh[2, 1]) @ _rz(th3)
+            R03 = R01 @ _rz(th2) @ _rx_const(robot.mdh[2, 1]) @ _rz(th3)
             M = np.swapaxes(R03 @ _rx_const(robot.mdh[3, 1]), -1, -2) @ T[:, :3, :3]
             # M = Rz(th4) Ry(b) Rz(th6), b = -sigma * th5 with sigma = sign(sin alpha_4) = +1 here.
             cb = np.clip(M[:, 2, 2], -1.0, 1.0)
@@ -180,16 +188,18 @@ def in_range_twins(rows: np.ndarray, limits: np.ndarray, eps: float = 1e-12) -> 
             value = base + TWO_PI * k
             inside = (value >= lo_j - eps) & (value <= hi_j + eps)
             if inside.any():
-                block = rows[inside].copy()
+                block = rows.compress(inside, axis=0)
                 block[:, j] = np.clip(value[inside], lo_j, hi_j)
                 parts_q.append(block)
                 parts_s.append(source[inside])
         if not parts_q:
             return np.zeros((0, 6)), np.zeros(0, dtype=int)
-        rows = np.concatenate(parts_q)
-        source = np.concatenate(parts_s)
+        rows = np.concatenate(parts_q) if len(parts_q) > 1 else parts_q[0]
+        source = np.concatenate(parts_s) if len(parts_s) > 1 else parts_s[0]
+    if source.size < 2 or np.all(source[1:] >= source[:-1]):
+        return rows, source  # already grouped (no joint had twins)
     order = np.argsort(source, kind="stable")
-    return rows[order], source[order]
+    return rows.take(order, axis=0), source[order]
 
 
 def expand_twins(q: np.ndarray, limits: np.ndarray) -> list[np.ndarray]:

@@ -170,19 +170,8 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
             ok = np.zeros(0, dtype=bool)
         _record_cells(start, block.size, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,
                       cell_cost, cell_key, cell_reach)
-        for local, k in enumerate(block):
-            sel = point_of == local
-            keep = sel & ok
-            layers[start + local] = Layer(q[keep], angle_idx[keep], f[keep], branch[keep])
-            reasons = {"targets": G,
-                       "no_ik": int(np.sum(reach[local * G:(local + 1) * G] == 0)),
-                       "outside_joint_limits": int(np.sum((reach[local * G:(local + 1) * G] > 0)
-                                                          & ~np.isin(np.arange(G), angle_idx[sel]))),
-                       "nodes": int(sel.sum()), "feasible_nodes": int(keep.sum())}
-            inside = within_bounds(h[sel], comp.h_lower, comp.h_upper)
-            for j, name in enumerate(comp.h_names):
-                reasons[name] = int(np.sum(~inside[:, j]))
-            rejected[start + local] = reasons
+        _block_layers(start, block.size, G, q, point_of, angle_idx, f, h, ok, reach, branch, comp,
+                      layers, rejected)
     progress.update("IK and indices of the ladder nodes", len(points), len(points))
     reason = np.where(np.isfinite(cell_cost), FEASIBLE,
                       np.where(cell_key < np.iinfo(np.int64).max, cell_key % 256,
@@ -190,6 +179,33 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cells = CellMap(np.asarray(points)[map_rows], map_cols, np.where(np.isfinite(cell_cost), cell_cost, np.nan),
                     reason, tuple(comp.h_names))
     return Ladder(angles, layers, rejected, n_eval, time.perf_counter() - t0, cells)
+
+
+def _block_layers(start, n_block, G, q, point_of, angle_idx, f, h, ok, reach, branch, comp,
+                  layers, rejected) -> None:
+    """The layers and rejection counts of one chunk of points (``point_of`` is non-decreasing:
+    the nodes of one point are one slice, so no per-point mask over the chunk is needed)."""
+    bounds = np.searchsorted(point_of, np.arange(n_block + 1))
+    reach = reach.reshape(n_block, G)
+    no_ik = np.sum(reach == 0, axis=1)
+    # targets with an IK solution but no in-limit node
+    has_node = np.zeros((n_block, G), dtype=bool)
+    has_node[point_of, angle_idx] = True
+    outside = np.sum((reach > 0) & ~has_node, axis=1)
+    nodes = np.diff(bounds)
+    feasible = np.diff(np.concatenate(([0], np.cumsum(ok, dtype=np.int64)))[bounds])
+    violated = ~within_bounds(h, comp.h_lower, comp.h_upper)
+    running = np.concatenate((np.zeros((1, violated.shape[1]), np.int64), np.cumsum(violated, axis=0)))
+    per_constraint = np.diff(running[bounds], axis=0)
+    for local in range(n_block):
+        a, b = bounds[local], bounds[local + 1]
+        keep = ok[a:b]
+        layers[start + local] = Layer(q[a:b][keep], angle_idx[a:b][keep], f[a:b][keep], branch[a:b][keep])
+        reasons = {"targets": G, "no_ik": int(no_ik[local]), "outside_joint_limits": int(outside[local]),
+                   "nodes": int(nodes[local]), "feasible_nodes": int(feasible[local])}
+        for j, name in enumerate(comp.h_names):
+            reasons[name] = int(per_constraint[local, j])
+        rejected[start + local] = reasons
 
 
 def _record_cells(start, n_block, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,

@@ -4,9 +4,16 @@ Backward recursion ``V_k(i) = cost_k(i) + min_{j feasible} V_{k+1}(j)`` and forw
 A transition i → j is feasible when every joint moves at most its smoothness bound
 ``|q_j − q_i| <= δ ω_max Δt`` (elementwise) and, with ``configuration = "hold"`` inside a pass,
 less than π on every joint and on the same IK branch (:func:`~nlpplan.planning.ladder.transition_bounds`).
-The feasible pairs are found with a k-d tree in the Chebyshev metric on the node states scaled
-by the bound, so no Python loop runs over node pairs and the result is exact (every pair is
-re-checked against the bound).
+Each backward step (:func:`window_successors`) sorts both layers by one joint (per branch when
+the configuration is held) and lists, with ``np.searchsorted``, the nodes of the next point
+inside each node's bound on that joint; only those pairs are checked on every joint. Along a
+pass consecutive layers nearly coincide, so a node has a handful of candidates and a segment of
+~1300 nodes takes well under a millisecond. Where the bound is loose (most pairs feasible, more
+than :data:`PAIR_BUDGET` candidates) the k-d tree / sweep search (:func:`best_successor`,
+:func:`break_ties`) takes the segment instead. No Python loop runs over nodes or node pairs, and
+the result is exact (every pair is re-checked against the bound with the shared rule); both
+searches give the same answer, tie decisions included (``tests/test_dp_recursion.py`` against the
+recursion before issue 20).
 
 Ties are broken by motion, lexicographically: among successors whose ``V`` is within
 :data:`TIE_RTOL` (relative) of the best, the one with the least joint motion to the end of the
@@ -259,59 +266,135 @@ def _sweep_successor_timed(problem, k, QA, QB, V_next, step, weight, block: int 
     return best, arg
 
 
+#: Most candidate pairs one segment's windowed search lists before it hands the segment to the
+#: loose-bound search (:func:`best_successor` + :func:`break_ties`), faster when most pairs are
+#: feasible (the 5-point seed path: 0.03 s instead of 0.2 s).
+PAIR_BUDGET = 200_000
+
+
+def window_successors(QA: np.ndarray, QB: np.ndarray, V_next: np.ndarray, W_next: np.ndarray,
+                      step: np.ndarray, *, tie_rtol: float = TIE_RTOL, pair_budget: int = PAIR_BUDGET,
+                      sorted_keys: dict | None = None):
+    """One backward step of the DP: for each node of A its best successor in B, its value and W.
+
+    The same answer as :func:`best_successor` followed by :func:`break_ties` (the least
+    ``V_next`` over the feasible successors; among those within ``tie_rtol`` of it the least
+    ``W_next + Σ_j |Δq_j|``, then the least ``V_next``, then the smaller index), found by a window
+    search instead of a k-d tree: both layers are sorted by one joint (the one whose bound is
+    tightest relative to its spread; with a branch bound below 1, by branch first), each node of
+    A finds the nodes of B inside its bound on that joint with ``np.searchsorted`` (the window is
+    padded, so it is a superset), and only those pairs are checked on every joint with the shared
+    rule :func:`~nlpplan.planning.tolerance.within_step`. Vectorised: no Python loop over nodes
+    or branches.
+
+    ``QA`` (nA, 7), ``QB`` (nB, 7) states (joints, then branch), ``step`` (7,) bounds (inf:
+    unbounded); ``sorted_keys`` (optional) caches each layer's sort for the next segment.
+    Returns ``(best, arg, W)`` ((nA,) each; ``arg`` −1 and ``best``, ``W`` inf where no
+    successor with a finite value exists), or ``None`` when the bound is so loose that the
+    windows would list more than ``pair_budget`` pairs (or no joint is bounded).
+    """
+    nA, nB = len(QA), len(QB)
+    best = np.full(nA, np.inf)
+    arg = np.full(nA, -1, dtype=np.int64)
+    W = np.full(nA, np.inf)
+    if nA == 0 or nB == 0:
+        return best, arg, W
+    step = np.asarray(step, dtype=float)
+    finite = np.isfinite(step)
+    joints = np.flatnonzero(finite[:6])
+    if joints.size == 0:
+        return None
+    TA, TB = _columns(QA, sorted_keys), _columns(QB, sorted_keys)
+    spread = TB.max(axis=1)[joints] - TB.min(axis=1)[joints]
+    ratio = np.divide(step[joints], spread, out=np.full(joints.size, np.inf), where=spread > 0)
+    c = int(joints[np.argmin(ratio)])
+    half = float(step[c] + SMOOTHNESS_TOL)
+    reach = max(float(np.abs(TA[c]).max()), float(np.abs(TB[c]).max())) + half
+    # Held configuration: one block of keys per branch, blocks ``span`` apart (a power of two, so
+    # branch·span is exact and the same for the next segment: the sort of B serves again as A).
+    span = 2.0 ** math.ceil(math.log2(2.0 * reach + 1.0)) if step.size > 6 and step[6] < 1.0 else 0.0
+    order_a, keys_a = _sorted_keys(TA, c, span, sorted_keys)
+    order_b, keys_b = _sorted_keys(TB, c, span, sorted_keys)
+    # Pad the window far beyond the rounding of the keys: the exact test below decides.
+    top = max(abs(keys_a[0]), abs(keys_a[-1]), abs(keys_b[0]), abs(keys_b[-1]))
+    width = half + 1e-9 + 1e-12 * (top + half)
+    lo = np.searchsorted(keys_b, keys_a - width, side="left")
+    hi = np.searchsorted(keys_b, keys_a + width, side="right")
+    counts = hi - lo
+    total = int(counts.sum())
+    if total > pair_budget:
+        return None
+    if total == 0:
+        return best, arg, W
+    # Candidate pairs (i, j), grouped by the node i of A (one run of pairs per node); the
+    # coordinates are rows, (7, pairs), so every test below runs over contiguous memory.
+    i = np.repeat(order_a, counts)
+    j = order_b[np.repeat(lo - (np.cumsum(counts) - counts), counts) + np.arange(total)]
+    moved = np.abs(TB.take(j, axis=1) - TA.take(i, axis=1))
+    limit = step + SMOOTHNESS_TOL  # within_step, row by row (inf rows: unbounded)
+    ok = moved[joints[0]] <= limit[joints[0]]
+    for r in np.flatnonzero(finite)[1:]:
+        ok &= moved[r] <= limit[r]
+    if not ok.any():
+        return best, arg, W
+    i, j, moved = i[ok], j[ok], moved.compress(ok, axis=1)
+    vals = V_next[j]
+    head = np.concatenate(([True], i[1:] != i[:-1]))
+    starts = np.flatnonzero(head)
+    low = np.minimum.reduceat(vals, starts)
+    run = np.cumsum(head) - 1
+    finite_low = np.isfinite(low)
+    best[i[starts[finite_low]]] = low[finite_low]
+    tied = finite_low[run] & (vals <= (low + tie_rtol * np.abs(low))[run])
+    if not tied.any():
+        return best, arg, W  # every successor's value is infinite
+    run, i, j, vals, moved = run[tied], i[tied], j[tied], vals[tied], moved.compress(tied, axis=1)
+    score = W_next[j] + np.sum(moved[:6], axis=0)  # Σ_j |Δq_j| in joint order, as break_ties
+    # Per node of A the least score, then the least V, then the smaller j. Most nodes have one
+    # tied successor; only the runs with several are sorted.
+    head = np.concatenate(([True], run[1:] != run[:-1]))
+    single = head & np.concatenate((head[1:], [True]))
+    pick = np.flatnonzero(single)
+    if not single.all():
+        many = np.flatnonzero(~single)
+        order = many[np.lexsort((j[many], vals[many], score[many], run[many]))]
+        first = np.concatenate(([True], run[order][1:] != run[order][:-1]))
+        pick = np.concatenate((pick, order[first]))
+    arg[i[pick]] = j[pick]
+    W[i[pick]] = score[pick]
+    return best, arg, W
+
+
+def _columns(Q: np.ndarray, cache: dict | None) -> np.ndarray:
+    """``Q.T`` as a contiguous (7, n) array (cached per layer)."""
+    tag = (id(Q), "T")
+    if cache is not None and tag in cache:
+        return cache[tag][1]
+    T = np.ascontiguousarray(Q.T)
+    if cache is not None:
+        cache[tag] = (Q, T)  # the reference keeps id(Q) from being reused
+    return T
+
+
+def _sorted_keys(T: np.ndarray, c: int, span: float, cache: dict | None):
+    """The sort order of ``branch·span + q_c`` over the columns ``T`` (7, n), and the sorted
+    keys (cached per layer)."""
+    tag = (id(T), c, span)
+    if cache is not None and tag in cache:
+        return cache[tag][1:]
+    keys = T[c] + T[6] * span if span else T[c]
+    order = np.argsort(keys)  # any order of equal keys: the choice above does not depend on it
+    out = (order, keys[order])
+    if cache is not None:
+        cache[tag] = (T,) + out
+    return out
+
+
 def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
     """Backward recursion + forward retrieval. Returns (node indices per point, V, best value)."""
     layers = ladder.layers
     M = len(layers)
-    steps = transition_bounds(problem)
-    V = [None] * M
-    W = [None] * M
-    successor = [None] * M
-    V[M - 1] = layers[M - 1].cost.copy()
-    W[M - 1] = np.zeros(layers[M - 1].size)
-    trees: dict = {}
-    groups: dict = {}  # (layer, branch) -> (node indices, their states): one array per group
-    for k in range(M - 2, -1, -1):
-        if k % 64 == 0:
-            progress.update("DP backward recursion", M - 2 - k, M - 1)
-        keep = {id(layers[k + 1].states)} | {id(v[1]) for key, v in groups.items() if key[0] == k + 1}
-        for key in [key for key in trees if key[0] not in keep]:
-            del trees[key]
-        for key in [key for key in groups if key[0] > k + 1]:
-            del groups[key]
-        A, B = layers[k], layers[k + 1]
-        # Variable segment times (feed_override_min < 1): the transition also costs its time; ties
-        # between equal timed values are then broken by index (the motion tie-break needs pure V).
-        timed = getattr(problem, "variable_times", False) and np.all(np.isfinite(steps[k][:6]))
-        if np.isfinite(steps[k][6]):
-            # Held configuration: nodes of different branches never connect; solve per branch.
-            best = np.full(A.size, np.inf)
-            arg = np.full(A.size, -1, dtype=np.int64)
-            W[k] = np.full(A.size, np.inf)
-            for b in np.unique(A.branch):
-                ia, QA = _group(groups, k, A, b)
-                ib, QB = _group(groups, k + 1, B, b)
-                if ia.size == 0 or ib.size == 0:
-                    continue
-                if timed:
-                    bb, ab = best_successor_timed(problem, k, QA[:, :6], QB[:, :6], V[k + 1][ib], None,
-                                                  step=steps[k][:6])
-                    wb = np.where(ab >= 0, 0.0, np.inf)
-                else:
-                    bb, ab = best_successor(QA, QB, V[k + 1][ib], steps[k], trees)
-                    ab, wb = break_ties(QA, QB, V[k + 1][ib], W[k + 1][ib], steps[k], bb, ab)
-                best[ia] = bb
-                W[k][ia] = wb
-                arg[ia] = np.where(ab >= 0, ib[np.maximum(ab, 0)], -1)
-        elif timed:
-            best, arg = best_successor_timed(problem, k, A.q, B.q, V[k + 1], trees, step=steps[k][:6])
-            W[k] = np.where(arg >= 0, 0.0, np.inf)
-        else:
-            QA, QB = A.states, B.states
-            best, arg = best_successor(QA, QB, V[k + 1], steps[k], trees)
-            arg, W[k] = break_ties(QA, QB, V[k + 1], W[k + 1], steps[k], best, arg)
-        V[k] = A.cost + best
-        successor[k] = arg
+    V, W, successor = backward_recursion(problem, ladder)
     if layers[0].size == 0 or not np.isfinite(V[0]).any():
         return None, V, math.inf
     node = pick_start(V[0], W[0], layers[0].q, problem.robot.joint_limits)
@@ -322,13 +405,82 @@ def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
     return np.array(path), V, float(V[0][path[0]])
 
 
-def _group(groups: dict, k: int, layer, branch) -> tuple[np.ndarray, np.ndarray]:
-    """Indices and states of the nodes of ``layer`` (point ``k``) on ``branch`` (cached)."""
-    key = (k, int(branch))
-    if key not in groups:
-        idx = np.nonzero(layer.branch == branch)[0]
-        groups[key] = (idx, layer.states[idx])
-    return groups[key]
+def backward_recursion(problem, ladder, *, pair_budget: int = PAIR_BUDGET) -> tuple[list, list, list]:
+    """``V``, ``W`` (least motion to the end, rad) and the successor of every node, per point.
+
+    Each segment takes :func:`window_successors`; with variable segment times (the transition
+    costs its time) :func:`best_successor_timed`, and where the bound is too loose for the window
+    search (more than ``pair_budget`` candidate pairs) :func:`best_successor` and
+    :func:`break_ties`, per branch when the configuration is held. All give the same answer.
+    """
+    layers = ladder.layers
+    M = len(layers)
+    steps = transition_bounds(problem)
+    V = [None] * M
+    W = [None] * M
+    successor = [None] * M
+    V[M - 1] = layers[M - 1].cost.copy()
+    W[M - 1] = np.zeros(layers[M - 1].size)
+    variable_times = getattr(problem, "variable_times", False)
+    cache: dict = {}
+    for k in range(M - 2, -1, -1):
+        if k % 256 == 0:
+            progress.update("DP backward recursion", M - 2 - k, M - 1)
+        A, B = layers[k], layers[k + 1]
+        keep = cache.get((id(B.states), "T"), (None, None))[1]
+        for tag in [tag for tag, v in cache.items() if v[0] is not B.states and v[0] is not keep]:
+            del cache[tag]  # only layer k + 1's arrays are wanted again (as A of the next segment)
+        # Variable segment times (feed_override_min < 1): the transition also costs its time; ties
+        # between equal timed values are then broken by index (the motion tie-break needs pure V).
+        if variable_times and np.all(np.isfinite(steps[k][:6])):
+            best, arg, W[k] = _timed_segment(problem, k, A, B, V[k + 1], steps[k])
+        else:
+            found = window_successors(A.states, B.states, V[k + 1], W[k + 1], steps[k],
+                                      pair_budget=pair_budget, sorted_keys=cache)
+            best, arg, W[k] = found if found is not None else _loose_segment(A, B, V[k + 1], W[k + 1], steps[k])
+        V[k] = A.cost + best
+        successor[k] = np.where(np.isfinite(best), arg, -1)  # no successor that reaches the end
+    return V, W, successor
+
+
+def _timed_segment(problem, k, A, B, V_next, step):
+    """Best successors of one segment with variable times (per branch when the configuration is held)."""
+    if not np.isfinite(step[6]):
+        best, arg = best_successor_timed(problem, k, A.q, B.q, V_next, step=step[:6])
+        return best, arg, np.where(arg >= 0, 0.0, np.inf)
+    best = np.full(A.size, np.inf)
+    arg = np.full(A.size, -1, dtype=np.int64)
+    for b in np.unique(A.branch):
+        ia, ib = np.nonzero(A.branch == b)[0], np.nonzero(B.branch == b)[0]
+        if ib.size == 0:
+            continue
+        bb, ab = best_successor_timed(problem, k, A.q[ia], B.q[ib], V_next[ib], step=step[:6])
+        best[ia] = bb
+        arg[ia] = np.where(ab >= 0, ib[np.maximum(ab, 0)], -1)
+    return best, arg, np.where(arg >= 0, 0.0, np.inf)
+
+
+def _loose_segment(A, B, V_next, W_next, step):
+    """Best successors of one segment with a loose bound: the k-d tree / sweep search, then
+    :func:`break_ties` (per branch when the configuration is held)."""
+    if not np.isfinite(step[6]):
+        best, arg = best_successor(A.states, B.states, V_next, step)
+        arg, W = break_ties(A.states, B.states, V_next, W_next, step, best, arg)
+        return best, arg, W
+    best = np.full(A.size, np.inf)
+    arg = np.full(A.size, -1, dtype=np.int64)
+    W = np.full(A.size, np.inf)
+    for b in np.unique(A.branch):
+        ia, ib = np.nonzero(A.branch == b)[0], np.nonzero(B.branch == b)[0]
+        if ib.size == 0:
+            continue
+        QA, QB = A.states[ia], B.states[ib]
+        bb, ab = best_successor(QA, QB, V_next[ib], step)
+        ab, wb = break_ties(QA, QB, V_next[ib], W_next[ib], step, bb, ab)
+        best[ia] = bb
+        W[ia] = wb
+        arg[ia] = np.where(ab >= 0, ib[np.maximum(ab, 0)], -1)
+    return best, arg, W
 
 
 def first_blocked_segment(problem, ladder, *, return_reachable: bool = False):
