@@ -2,8 +2,9 @@
 
 ``tests/test_dp_recursion.py`` checks that the windowed recursion of
 :mod:`nlpplan.planning.solvers.dp` returns exactly these arrays (values, successors, motions,
-tie decisions). Only the names changed (``reference_*``) and ``reference_run_dp(full=True)`` also returns the
-successors and W; do not "fix" anything here.
+tie decisions). Only the names changed (``reference_*``), ``reference_run_dp(full=True)`` also returns the
+successors and W, and its k-d tree cache is off (it was keyed by ``id`` of ``Layer.states``, which
+is now built on each access; the cache never changed an answer). Do not "fix" anything here.
 """
 
 from __future__ import annotations
@@ -240,14 +241,11 @@ def reference_run_dp(problem, ladder, full: bool = False):
     successor = [None] * M
     V[M - 1] = layers[M - 1].cost.copy()
     W[M - 1] = np.zeros(layers[M - 1].size)
-    trees: dict = {}
+    trees = None  # (was a k-d tree cache keyed by id(states); Layer.states is now built per access)
     groups: dict = {}  # (layer, branch) -> (node indices, their states): one array per group
     for k in range(M - 2, -1, -1):
         if k % 64 == 0:
             progress.update("DP backward recursion", M - 2 - k, M - 1)
-        keep = {id(layers[k + 1].states)} | {id(v[1]) for key, v in groups.items() if key[0] == k + 1}
-        for key in [key for key in trees if key[0] not in keep]:
-            del trees[key]
         for key in [key for key in groups if key[0] > k + 1]:
             del groups[key]
         A, B = layers[k], layers[k + 1]

@@ -30,21 +30,23 @@ class Layer:
     """Feasible nodes of one point: ``q`` (N, 6), ``angle_index`` (N,), ``cost`` (N,) SI.
 
     ``branch`` (N,): the closed-form IK branch of each node (−1: unknown, no closed form).
-    ``states`` (N, 7): ``q`` with the branch as a seventh coordinate, what the transitions of
-    :func:`transition_bounds` compare.
     """
 
     q: np.ndarray
     angle_index: np.ndarray
     cost: np.ndarray
     branch: np.ndarray | None = None
-    states: np.ndarray | None = None
 
     def __post_init__(self):
         if self.branch is None:
             object.__setattr__(self, "branch", np.full(self.q.shape[0], -1, dtype=int))
-        if self.states is None:
-            object.__setattr__(self, "states", np.column_stack([self.q, self.branch.astype(float)]))
+
+    @property
+    def states(self) -> np.ndarray:
+        """(N, 7): ``q`` with the branch as a seventh coordinate, what the transitions of
+        :func:`transition_bounds` compare. Built on each access (not stored: at 10,000 points
+        x 360 angles the copy would be 0.7 GB); take it once per use."""
+        return np.column_stack([self.q, self.branch.astype(float)])
 
     @property
     def size(self) -> int:

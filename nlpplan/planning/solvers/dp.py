@@ -423,23 +423,27 @@ def backward_recursion(problem, ladder, *, pair_budget: int = PAIR_BUDGET) -> tu
     W[M - 1] = np.zeros(layers[M - 1].size)
     variable_times = getattr(problem, "variable_times", False)
     cache: dict = {}
+    SB = layers[M - 1].states
     for k in range(M - 2, -1, -1):
         if k % 256 == 0:
             progress.update("DP backward recursion", M - 2 - k, M - 1)
         A, B = layers[k], layers[k + 1]
-        keep = cache.get((id(B.states), "T"), (None, None))[1]
-        for tag in [tag for tag, v in cache.items() if v[0] is not B.states and v[0] is not keep]:
+        SA = A.states  # built once per layer: B of this segment was A of the last one
+        keep = cache.get((id(SB), "T"), (None, None))[1]
+        for tag in [tag for tag, v in cache.items() if v[0] is not SB and v[0] is not keep]:
             del cache[tag]  # only layer k + 1's arrays are wanted again (as A of the next segment)
         # Variable segment times (feed_override_min < 1): the transition also costs its time; ties
         # between equal timed values are then broken by index (the motion tie-break needs pure V).
         if variable_times and np.all(np.isfinite(steps[k][:6])):
             best, arg, W[k] = _timed_segment(problem, k, A, B, V[k + 1], steps[k])
         else:
-            found = window_successors(A.states, B.states, V[k + 1], W[k + 1], steps[k],
-                                      pair_budget=pair_budget, sorted_keys=cache)
-            best, arg, W[k] = found if found is not None else _loose_segment(A, B, V[k + 1], W[k + 1], steps[k])
+            found = window_successors(SA, SB, V[k + 1], W[k + 1], steps[k], pair_budget=pair_budget,
+                                      sorted_keys=cache)
+            best, arg, W[k] = found if found is not None else _loose_segment(A, B, SA, SB, V[k + 1],
+                                                                             W[k + 1], steps[k])
         V[k] = A.cost + best
         successor[k] = np.where(np.isfinite(best), arg, -1)  # no successor that reaches the end
+        SB = SA
     return V, W, successor
 
 
@@ -460,12 +464,12 @@ def _timed_segment(problem, k, A, B, V_next, step):
     return best, arg, np.where(arg >= 0, 0.0, np.inf)
 
 
-def _loose_segment(A, B, V_next, W_next, step):
+def _loose_segment(A, B, SA, SB, V_next, W_next, step):
     """Best successors of one segment with a loose bound: the k-d tree / sweep search, then
-    :func:`break_ties` (per branch when the configuration is held)."""
+    :func:`break_ties` (per branch when the configuration is held). ``SA``, ``SB``: the states."""
     if not np.isfinite(step[6]):
-        best, arg = best_successor(A.states, B.states, V_next, step)
-        arg, W = break_ties(A.states, B.states, V_next, W_next, step, best, arg)
+        best, arg = best_successor(SA, SB, V_next, step)
+        arg, W = break_ties(SA, SB, V_next, W_next, step, best, arg)
         return best, arg, W
     best = np.full(A.size, np.inf)
     arg = np.full(A.size, -1, dtype=np.int64)
@@ -474,7 +478,7 @@ def _loose_segment(A, B, V_next, W_next, step):
         ia, ib = np.nonzero(A.branch == b)[0], np.nonzero(B.branch == b)[0]
         if ib.size == 0:
             continue
-        QA, QB = A.states[ia], B.states[ib]
+        QA, QB = SA[ia], SB[ib]
         bb, ab = best_successor(QA, QB, V_next[ib], step)
         ab, wb = break_ties(QA, QB, V_next[ib], W_next[ib], step, bb, ab)
         best[ia] = bb
@@ -489,9 +493,11 @@ def first_blocked_segment(problem, ladder, *, return_reachable: bool = False):
     layers = ladder.layers
     reachable = np.ones(layers[0].size, dtype=bool)
     steps = transition_bounds(problem)
+    states = layers[0].states
     for k in range(len(layers) - 1):
-        QA = layers[k].states[reachable]
-        i, j = feasible_pairs(QA, layers[k + 1].states, steps[k]) if QA.size else (np.zeros(0, int),) * 2
+        QA = states[reachable]
+        states = layers[k + 1].states
+        i, j = feasible_pairs(QA, states, steps[k]) if QA.size else (np.zeros(0, int),) * 2
         nxt = np.zeros(layers[k + 1].size, dtype=bool)
         nxt[j] = True
         if not nxt.any():

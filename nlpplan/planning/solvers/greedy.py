@@ -106,7 +106,8 @@ def _greedy_path(problem, ladder) -> list[int]:
             path.append(node)
             continue
         q_prev = layers[k].q[node]
-        _, j = feasible_pairs(layers[k].states[node][None, :], layers[k + 1].states, steps[k])
+        state = np.r_[layers[k].q[node], float(layers[k].branch[node])][None, :]
+        _, j = feasible_pairs(state, layers[k + 1].states, steps[k])
         if j.size == 0:
             raise InfeasibleError(f"greedy is trapped: from its posture at {describe_point(problem, k)} "
                                   f"no feasible posture of point {k + 1} is within the smoothness bound; "

@@ -80,7 +80,7 @@ def brute_force(problem, ladder):
     timed = problem.variable_times
     best_val, best, best_motion = math.inf, None, math.inf
     for combo in itertools.product(*[range(layer.size) for layer in layers]):
-        S = np.array([layers[k].states[i] for k, i in enumerate(combo)])
+        S = np.array([np.r_[layers[k].q[i], float(layers[k].branch[i])] for k, i in enumerate(combo)])
         if len(S) > 1 and not np.all(within_step(np.diff(S, axis=0), steps)):
             continue
         val = sum(layers[k].cost[i] for k, i in enumerate(combo))
