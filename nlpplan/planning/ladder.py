@@ -9,12 +9,16 @@ The DP, greedy, grid and PSO methods all work on these nodes.
 
 from __future__ import annotations
 
+import itertools
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import progress
+from ..cores import resolve_threads
 from ..errors import ModelError
 from ..model.ik import closed_form_branches, flange_targets, has_closed_form, in_range_twins
 from .tolerance import rows_within_bounds, within_bounds
@@ -133,8 +137,15 @@ def ik_nodes(robot, T_tcp: np.ndarray, *, with_branch: bool = False):
 
 
 def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
-                 chunk_targets: int = 20000) -> Ladder:
-    """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad."""
+                 chunk_targets: int = 20000, threads: int | None = None) -> Ladder:
+    """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad.
+
+    The points are taken in chunks of about ``chunk_targets`` targets (bounded memory). With
+    ``threads`` > 1 (default: the compiled problem's :meth:`~CompiledProblem.threads_used`, else
+    every core) the closed-form IK of the next chunks runs in worker threads while the screen of
+    the current one is evaluated (itself mapped over the threads); the chunks are independent
+    and taken in order, so the ladder is the same, bit for bit, as a serial build.
+    """
     t0 = time.perf_counter()
     comp = problem.compiled()
     robot = problem.robot
@@ -153,11 +164,12 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cell_cost = np.full((map_rows.size, map_cols.size), np.inf)
     cell_key = np.full((map_rows.size, map_cols.size), np.iinfo(np.int64).max)
     cell_reach = np.zeros((map_rows.size, map_cols.size), dtype=bool)
-    for start in range(0, len(points), per_chunk):
+    count = resolve_threads(threads if threads is not None else comp.threads)
+    # The numeric IK (robots without a closed form) calls CasADi functions: not from threads.
+    chunks = _chunk_nodes(problem, points, angles, spin, per_chunk, count if has_closed_form(robot) else 1)
+    for start, (q, target, reach, branch) in chunks:
         progress.update("IK and indices of the ladder nodes", start, len(points))
         block = points[start:start + per_chunk]
-        T = problem.target_frames(block, angles, spin=spin).reshape(-1, 4, 4)
-        q, target, reach, branch = ik_nodes(robot, T, with_branch=True)
         point_of = target // G
         angle_idx = target % G
         P = comp.parameters[block[point_of]]
@@ -181,6 +193,32 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cells = CellMap(np.asarray(points)[map_rows], map_cols, np.where(np.isfinite(cell_cost), cell_cost, np.nan),
                     reason, tuple(comp.h_names))
     return Ladder(angles, layers, rejected, n_eval, time.perf_counter() - t0, cells)
+
+
+def _chunk_nodes(problem, points, angles, spin, per_chunk: int, threads: int):
+    """``(start, ik_nodes(...))`` of every chunk of ``points``, in order; with ``threads`` > 1
+    computed ahead in worker threads (at most ``threads`` chunks in flight: bounded memory)."""
+    def nodes(start):
+        T = problem.target_frames(points[start:start + per_chunk], angles, spin=spin).reshape(-1, 4, 4)
+        return ik_nodes(problem.robot, T, with_branch=True)
+
+    starts = iter(range(0, len(points), per_chunk))
+    if threads <= 1:
+        for start in starts:
+            yield start, nodes(start)
+        return
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="nlpplan-ik") as pool:
+        pending = deque((s, pool.submit(nodes, s)) for s in itertools.islice(starts, threads))
+        try:
+            while pending:
+                start, future = pending.popleft()
+                following = next(starts, None)
+                if following is not None:
+                    pending.append((following, pool.submit(nodes, following)))
+                yield start, future.result()
+        finally:
+            for _, future in pending:
+                future.cancel()
 
 
 def _block_layers(start, n_block, G, q, point_of, angle_idx, f, h, ok, reach, branch, comp,
