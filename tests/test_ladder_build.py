@@ -72,3 +72,15 @@ def test_threaded_build_equals_serial_and_the_counts_are_per_point():
             assert got[name] == np.sum(~inside[:, j])
         np.testing.assert_array_equal(serial.layers[local].q, q[ok])
         np.testing.assert_array_equal(serial.layers[local].cost, f[ok, 0])
+
+
+def test_stack_times_one_matrix_is_the_stacked_product_bit_for_bit():
+    from nlpplan.model.ik import _rx_const, _rz, _times
+
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 7, 1000, 20000):
+        stack = _rz(rng.uniform(-4, 4, n)) @ _rx_const(-np.pi / 2) @ _rz(rng.uniform(-4, 4, n))
+        for C in (_rx_const(-np.pi / 2), _rx_const(np.pi / 2), _rx_const(0.0), rng.normal(size=(3, 3))):
+            assert np.array_equal(_times(stack, C), stack @ C)
+        wild = rng.normal(size=(n, 3, 3)) * rng.choice([1e-8, 1.0, 1e8], size=(n, 3, 3))
+        assert np.array_equal(_times(wild, C), wild @ C)

@@ -60,10 +60,11 @@ def _wrap(angle):
     """Wrap to (-pi, pi]: ``pi - mod(pi - angle, 2 pi)``, bit for bit, with the (slow) ``mod``
     only where ``pi - angle`` is outside [0, 2 pi) (inside, ``mod`` returns it unchanged)."""
     y = np.pi - np.asarray(angle, dtype=float)
-    out = (y < 0.0) | (y >= TWO_PI)
+    out = y < 0.0
+    out |= y >= TWO_PI
     if out.any():
         y[out] = np.mod(y[out], TWO_PI)
-    return np.pi - y
+    return np.subtract(np.pi, y, out=y)
 
 
 def _rz(theta):
@@ -72,6 +73,13 @@ def _rz(theta):
     out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
     out[..., 2, 2] = 1.0
     return out
+
+
+def _times(stack, C):
+    """``stack @ C`` for a stack (n, 3, 3) and one matrix C (3, 3), as one (3n, 3) @ (3, 3)
+    product: the same numbers as the stacked product (both run BLAS's dgemm; checked bit for bit
+    on the ladders in tests/test_ladder_build.py) at a tenth of the time."""
+    return (stack.reshape(-1, 3) @ C).reshape(stack.shape)
 
 
 def _rx_const(alpha):
@@ -126,7 +134,7 @@ def closed_form_branches(robot, T_flange: np.ndarray) -> tuple[np.ndarray, np.nd
         reach = np.abs(ratio) <= 1.0 + 1e-12
         acos = np.arccos(np.clip(ratio, -1.0, 1.0))
         toward = np.arctan2(Z, X)
-        R01 = _rz(th1) @ _rx_const(robot.mdh[1, 1])  # shared by both elbows (the same product)
+        R01 = _times(_rz(th1), _rx_const(robot.mdh[1, 1]))  # shared by both elbows
         for elbow in range(2):
             th3 = -phi + (acos if elbow == 0 else -acos)
             c3, s3 = np.cos(th3), np.sin(th3)
@@ -134,8 +142,8 @@ def closed_form_branches(robot, T_flange: np.ndarray) -> tuple[np.ndarray, np.nd
             vy = a3 * s3 + d4 * c3
             th2 = toward - np.arctan2(vy, vx)
             # Rotation of frame 3 in the base frame.
-            R03 = R01 @ _rz(th2) @ _rx_const(robot.mdh[2, 1]) @ _rz(th3)
-            M = np.swapaxes(R03 @ _rx_const(robot.mdh[3, 1]), -1, -2) @ T[:, :3, :3]
+            R03 = _times(R01 @ _rz(th2), _rx_const(robot.mdh[2, 1])) @ _rz(th3)
+            M = np.swapaxes(_times(R03, _rx_const(robot.mdh[3, 1])), -1, -2) @ T[:, :3, :3]
             # M = Rz(th4) Ry(b) Rz(th6), b = -sigma * th5 with sigma = sign(sin alpha_4) = +1 here.
             cb = np.clip(M[:, 2, 2], -1.0, 1.0)
             # |sin b|: sqrt(1 − cb²) loses half the digits near b = 0 or π (rounding noise 1e-16
