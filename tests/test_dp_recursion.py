@@ -88,7 +88,7 @@ def random_ladder(seed, M=40, rungs=60, branches=3, configuration="hold"):
 
 
 def assert_same_recursion(stub, ladder, **options):
-    V, W, succ = dp.backward_recursion(stub, ladder, **options)
+    V, W, succ = dp.backward_recursion(stub, ladder, keep_motion=True, **options)
     path0, V0, best0, succ0, W0 = reference_run_dp(stub, ladder, full=True)
     for k in range(len(V)):
         np.testing.assert_array_equal(V[k], V0[k], err_msg=f"V of point {k}")

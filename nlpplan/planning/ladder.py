@@ -34,6 +34,7 @@ class Layer:
     """Feasible nodes of one point: ``q`` (N, 6), ``angle_index`` (N,), ``cost`` (N,) SI.
 
     ``branch`` (N,): the closed-form IK branch of each node (−1: unknown, no closed form).
+    :func:`build_ladder` stores ``angle_index`` as int32 and ``branch`` as int8 (72 bytes a node).
     """
 
     q: np.ndarray
@@ -171,7 +172,8 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
         progress.update("IK and indices of the ladder nodes", start, len(points))
         block = points[start:start + per_chunk]
         point_of = target // G
-        angle_idx = target % G
+        angle_idx = (target % G).astype(np.int32)  # compact: 13 M nodes at 10,000 points x 1°
+        branch = branch.astype(np.int8)
         P = comp.parameters[block[point_of]]
         if q.shape[0]:
             f, h = comp.evaluate("point_screen", q, P)

@@ -405,8 +405,12 @@ def run_dp(problem, ladder) -> tuple[np.ndarray | None, list, float]:
     return np.array(path), V, float(V[0][path[0]])
 
 
-def backward_recursion(problem, ladder, *, pair_budget: int = PAIR_BUDGET) -> tuple[list, list, list]:
-    """``V``, ``W`` (least motion to the end, rad) and the successor of every node, per point.
+def backward_recursion(problem, ladder, *, pair_budget: int = PAIR_BUDGET,
+                       keep_motion: bool = False) -> tuple[list, list, list]:
+    """``V``, ``W`` (least motion to the end, rad) and the successor (int32) of every node, per point.
+
+    ``W`` of a point is dropped once the point before it is done (only ``W[0]`` stays), unless
+    ``keep_motion``.
 
     Each segment takes :func:`window_successors`; with variable segment times (the transition
     costs its time) :func:`best_successor_timed`, and where the bound is too loose for the window
@@ -442,7 +446,9 @@ def backward_recursion(problem, ladder, *, pair_budget: int = PAIR_BUDGET) -> tu
             best, arg, W[k] = found if found is not None else _loose_segment(A, B, SA, SB, V[k + 1],
                                                                              W[k + 1], steps[k])
         V[k] = A.cost + best
-        successor[k] = np.where(np.isfinite(best), arg, -1)  # no successor that reaches the end
+        successor[k] = np.where(np.isfinite(best), arg, -1).astype(np.int32)  # -1: none reaches the end
+        if not keep_motion:
+            W[k + 1] = None
         SB = SA
     return V, W, successor
 
