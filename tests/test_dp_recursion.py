@@ -189,3 +189,17 @@ def test_seed_path_keeps_todays_values(tmp_path, M):
     assert best == pytest.approx(value, rel=1e-12)
     assert path_nodes.tolist() == nodes
     assert_same_recursion(problem, sol.extra["ladder"])
+
+
+def test_one_node_reach_is_todays_pair_search():
+    from dp_reference import reference_feasible_pairs
+
+    stub, ladder = random_ladder(7, M=8)
+    steps = transition_bounds(stub)
+    rng = np.random.default_rng(8)
+    for k in range(7):
+        A, B = ladder.layers[k].states, ladder.layers[k + 1].states
+        for step in (steps[k], steps[k] * 50, np.full(7, np.inf), np.r_[steps[k][:6], np.inf]):
+            for node in rng.choice(len(A), 10, replace=False):
+                _, j0 = reference_feasible_pairs(A[node][None, :], B, step)
+                np.testing.assert_array_equal(dp.reachable_from(A[node], B, step), j0)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ...errors import InfeasibleError
 from .common import describe_point, finish, grid_ladder, raise_if_unreachable
-from .dp import feasible_pairs
+from .dp import reachable_from
 
 
 def pass_starts(problem) -> np.ndarray:
@@ -54,7 +54,7 @@ def solve_conventional(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: f
         if q_prev is None:
             cand = np.arange(layer.size)
         else:
-            _, j = feasible_pairs(q_prev[None, :], layer.q, steps[k - 1])
+            j = reachable_from(q_prev, layer.q, steps[k - 1])
             cand = np.unique(j)
             if cand.size == 0:
                 raise InfeasibleError(f"the conventional plan is stuck: from its posture at "

@@ -70,6 +70,20 @@ def feasible_pairs(QA: np.ndarray, QB: np.ndarray, step: np.ndarray,
     return i[order], j[order]
 
 
+def reachable_from(state: np.ndarray, QB: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The ``j`` of :func:`feasible_pairs` for one node ``state`` (ascending), without a tree:
+    one vectorised test over ``QB`` (what a greedy step needs; a k-d tree per step costs more)."""
+    state = np.asarray(state, dtype=float).reshape(-1)
+    step = np.asarray(step, dtype=float)
+    finite = np.isfinite(step)
+    if len(QB) == 0:
+        return np.zeros(0, dtype=np.int64)
+    if not finite.any():
+        return np.arange(len(QB), dtype=np.int64)
+    ok = np.all(within_step(QB[:, finite] - state[finite], step[finite]), axis=1)
+    return np.flatnonzero(ok).astype(np.int64)
+
+
 def _tree(Q: np.ndarray, finite: np.ndarray, scale: np.ndarray, trees: dict | None) -> cKDTree:
     if trees is None:
         return cKDTree(Q[:, finite] / scale)

@@ -23,7 +23,7 @@ import numpy as np
 from ...errors import InfeasibleError
 from ..ladder import MOTION_ROUNDS, tighten_for_motion, transition_bounds
 from .common import describe_point, feed_override_advice, finish, grid_ladder, raise_if_unreachable
-from .dp import TIE_RTOL, feasible_pairs, pick_start
+from .dp import TIE_RTOL, pick_start, reachable_from
 
 
 def _descend(layer, candidates: np.ndarray, q_prev: np.ndarray, G: int, wraps: bool,
@@ -106,8 +106,8 @@ def _greedy_path(problem, ladder) -> list[int]:
             path.append(node)
             continue
         q_prev = layers[k].q[node]
-        state = np.r_[layers[k].q[node], float(layers[k].branch[node])][None, :]
-        _, j = feasible_pairs(state, layers[k + 1].states, steps[k])
+        state = np.r_[layers[k].q[node], float(layers[k].branch[node])]
+        j = reachable_from(state, layers[k + 1].states, steps[k])
         if j.size == 0:
             raise InfeasibleError(f"greedy is trapped: from its posture at {describe_point(problem, k)} "
                                   f"no feasible posture of point {k + 1} is within the smoothness bound; "
