@@ -179,14 +179,15 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
             f, h = comp.evaluate("point_screen", q, P)
             n_eval += q.shape[0]
             f = f[:, 0]
-            ok = rows_within_bounds(h, comp.h_lower, comp.h_upper) & np.isfinite(f)
+            inside = within_bounds(h, comp.h_lower, comp.h_upper)  # (nodes, constraints), once
+            ok = inside.all(axis=1) & np.isfinite(f)  # rows_within_bounds
         else:
             f = np.zeros(0)
-            h = np.zeros((0, len(comp.h_names)))
+            inside = np.zeros((0, len(comp.h_names)), dtype=bool)
             ok = np.zeros(0, dtype=bool)
-        _record_cells(start, block.size, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,
+        _record_cells(start, block.size, point_of, angle_idx, f, inside, ok, reach, G, row_of, col_of,
                       cell_cost, cell_key, cell_reach)
-        _block_layers(start, block.size, G, q, point_of, angle_idx, f, h, ok, reach, branch, comp,
+        _block_layers(start, block.size, G, q, point_of, angle_idx, f, inside, ok, reach, branch, comp,
                       layers, rejected)
     progress.update("IK and indices of the ladder nodes", len(points), len(points))
     reason = np.where(np.isfinite(cell_cost), FEASIBLE,
@@ -223,7 +224,7 @@ def _chunk_nodes(problem, points, angles, spin, per_chunk: int, threads: int):
                 future.cancel()
 
 
-def _block_layers(start, n_block, G, q, point_of, angle_idx, f, h, ok, reach, branch, comp,
+def _block_layers(start, n_block, G, q, point_of, angle_idx, f, inside, ok, reach, branch, comp,
                   layers, rejected) -> None:
     """The layers and rejection counts of one chunk of points (``point_of`` is non-decreasing:
     the nodes of one point are one slice, so no per-point mask over the chunk is needed)."""
@@ -236,7 +237,7 @@ def _block_layers(start, n_block, G, q, point_of, angle_idx, f, h, ok, reach, br
     outside = np.sum((reach > 0) & ~has_node, axis=1)
     nodes = np.diff(bounds)
     feasible = np.diff(np.concatenate(([0], np.cumsum(ok, dtype=np.int64)))[bounds])
-    violated = ~within_bounds(h, comp.h_lower, comp.h_upper)
+    violated = ~inside
     running = np.concatenate((np.zeros((1, violated.shape[1]), np.int64), np.cumsum(violated, axis=0)))
     per_constraint = np.diff(running[bounds], axis=0)
     for local in range(n_block):
@@ -250,7 +251,7 @@ def _block_layers(start, n_block, G, q, point_of, angle_idx, f, h, ok, reach, br
         rejected[start + local] = reasons
 
 
-def _record_cells(start, n_block, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,
+def _record_cells(start, n_block, point_of, angle_idx, f, inside, ok, reach, G, row_of, col_of,
                   cell_cost, cell_key, cell_reach) -> None:
     """Fold one chunk's nodes into the recorded map cells (vectorised)."""
     rows = row_of[start:start + n_block]
@@ -266,9 +267,9 @@ def _record_cells(start, n_block, point_of, angle_idx, f, h, ok, reach, G, comp,
     keep = (r >= 0) & (c >= 0)
     if not keep.any():
         return
-    r, c, fk, hk, okk = r[keep], c[keep], f[keep], h[keep], ok[keep]
+    r, c, fk, okk = r[keep], c[keep], f[keep], ok[keep]
     np.minimum.at(cell_cost, (r[okk], c[okk]), fk[okk])
-    bad = ~within_bounds(hk, comp.h_lower, comp.h_upper)  # the node screen's own rule
+    bad = ~inside[keep]  # the node screen's own rule
     first = np.where(bad.any(axis=1), FIRST_CONSTRAINT + np.argmax(bad, axis=1), NON_FINITE)
     key = bad.sum(axis=1).astype(np.int64) * 256 + first
     np.minimum.at(cell_key, (r[~okk], c[~okk]), key[~okk])
