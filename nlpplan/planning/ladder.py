@@ -9,12 +9,16 @@ The DP, greedy, grid and PSO methods all work on these nodes.
 
 from __future__ import annotations
 
+import itertools
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import progress
+from ..cores import resolve_threads
 from ..errors import ModelError
 from ..model.ik import closed_form_branches, flange_targets, has_closed_form, in_range_twins
 from .tolerance import rows_within_bounds, within_bounds
@@ -30,21 +34,24 @@ class Layer:
     """Feasible nodes of one point: ``q`` (N, 6), ``angle_index`` (N,), ``cost`` (N,) SI.
 
     ``branch`` (N,): the closed-form IK branch of each node (−1: unknown, no closed form).
-    ``states`` (N, 7): ``q`` with the branch as a seventh coordinate, what the transitions of
-    :func:`transition_bounds` compare.
+    :func:`build_ladder` stores ``angle_index`` as int32 and ``branch`` as int8 (72 bytes a node).
     """
 
     q: np.ndarray
     angle_index: np.ndarray
     cost: np.ndarray
     branch: np.ndarray | None = None
-    states: np.ndarray | None = None
 
     def __post_init__(self):
         if self.branch is None:
             object.__setattr__(self, "branch", np.full(self.q.shape[0], -1, dtype=int))
-        if self.states is None:
-            object.__setattr__(self, "states", np.column_stack([self.q, self.branch.astype(float)]))
+
+    @property
+    def states(self) -> np.ndarray:
+        """(N, 7): ``q`` with the branch as a seventh coordinate, what the transitions of
+        :func:`transition_bounds` compare. Built on each access (not stored: at 10,000 points
+        x 360 angles the copy would be 0.7 GB); take it once per use."""
+        return np.column_stack([self.q, self.branch.astype(float)])
 
     @property
     def size(self) -> int:
@@ -131,8 +138,15 @@ def ik_nodes(robot, T_tcp: np.ndarray, *, with_branch: bool = False):
 
 
 def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
-                 chunk_targets: int = 20000) -> Ladder:
-    """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad."""
+                 chunk_targets: int = 20000, threads: int | None = None) -> Ladder:
+    """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad.
+
+    The points are taken in chunks of about ``chunk_targets`` targets (bounded memory). With
+    ``threads`` > 1 (default: the compiled problem's :meth:`~CompiledProblem.threads_used`, else
+    every core) the closed-form IK of the next chunks runs in worker threads while the screen of
+    the current one is evaluated (itself mapped over the threads); the chunks are independent
+    and taken in order, so the ladder is the same, bit for bit, as a serial build.
+    """
     t0 = time.perf_counter()
     comp = problem.compiled()
     robot = problem.robot
@@ -151,38 +165,30 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cell_cost = np.full((map_rows.size, map_cols.size), np.inf)
     cell_key = np.full((map_rows.size, map_cols.size), np.iinfo(np.int64).max)
     cell_reach = np.zeros((map_rows.size, map_cols.size), dtype=bool)
-    for start in range(0, len(points), per_chunk):
+    count = resolve_threads(threads if threads is not None else comp.threads)
+    # The numeric IK (robots without a closed form) calls CasADi functions: not from threads.
+    chunks = _chunk_nodes(problem, points, angles, spin, per_chunk, count if has_closed_form(robot) else 1)
+    for start, (q, target, reach, branch) in chunks:
         progress.update("IK and indices of the ladder nodes", start, len(points))
         block = points[start:start + per_chunk]
-        T = problem.target_frames(block, angles, spin=spin).reshape(-1, 4, 4)
-        q, target, reach, branch = ik_nodes(robot, T, with_branch=True)
         point_of = target // G
-        angle_idx = target % G
+        angle_idx = (target % G).astype(np.int32)  # compact: 13 M nodes at 10,000 points x 1°
+        branch = branch.astype(np.int8)
         P = comp.parameters[block[point_of]]
         if q.shape[0]:
             f, h = comp.evaluate("point_screen", q, P)
             n_eval += q.shape[0]
             f = f[:, 0]
-            ok = rows_within_bounds(h, comp.h_lower, comp.h_upper) & np.isfinite(f)
+            inside = within_bounds(h, comp.h_lower, comp.h_upper)  # (nodes, constraints), once
+            ok = inside.all(axis=1) & np.isfinite(f)  # rows_within_bounds
         else:
             f = np.zeros(0)
-            h = np.zeros((0, len(comp.h_names)))
+            inside = np.zeros((0, len(comp.h_names)), dtype=bool)
             ok = np.zeros(0, dtype=bool)
-        _record_cells(start, block.size, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,
+        _record_cells(start, block.size, point_of, angle_idx, f, inside, ok, reach, G, row_of, col_of,
                       cell_cost, cell_key, cell_reach)
-        for local, k in enumerate(block):
-            sel = point_of == local
-            keep = sel & ok
-            layers[start + local] = Layer(q[keep], angle_idx[keep], f[keep], branch[keep])
-            reasons = {"targets": G,
-                       "no_ik": int(np.sum(reach[local * G:(local + 1) * G] == 0)),
-                       "outside_joint_limits": int(np.sum((reach[local * G:(local + 1) * G] > 0)
-                                                          & ~np.isin(np.arange(G), angle_idx[sel]))),
-                       "nodes": int(sel.sum()), "feasible_nodes": int(keep.sum())}
-            inside = within_bounds(h[sel], comp.h_lower, comp.h_upper)
-            for j, name in enumerate(comp.h_names):
-                reasons[name] = int(np.sum(~inside[:, j]))
-            rejected[start + local] = reasons
+        _block_layers(start, block.size, G, q, point_of, angle_idx, f, inside, ok, reach, branch, comp,
+                      layers, rejected)
     progress.update("IK and indices of the ladder nodes", len(points), len(points))
     reason = np.where(np.isfinite(cell_cost), FEASIBLE,
                       np.where(cell_key < np.iinfo(np.int64).max, cell_key % 256,
@@ -192,7 +198,60 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     return Ladder(angles, layers, rejected, n_eval, time.perf_counter() - t0, cells)
 
 
-def _record_cells(start, n_block, point_of, angle_idx, f, h, ok, reach, G, comp, row_of, col_of,
+def _chunk_nodes(problem, points, angles, spin, per_chunk: int, threads: int):
+    """``(start, ik_nodes(...))`` of every chunk of ``points``, in order; with ``threads`` > 1
+    computed ahead in worker threads (at most ``threads`` chunks in flight: bounded memory)."""
+    def nodes(start):
+        T = problem.target_frames(points[start:start + per_chunk], angles, spin=spin).reshape(-1, 4, 4)
+        return ik_nodes(problem.robot, T, with_branch=True)
+
+    starts = iter(range(0, len(points), per_chunk))
+    if threads <= 1:
+        for start in starts:
+            yield start, nodes(start)
+        return
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="nlpplan-ik") as pool:
+        pending = deque((s, pool.submit(nodes, s)) for s in itertools.islice(starts, threads))
+        try:
+            while pending:
+                start, future = pending.popleft()
+                following = next(starts, None)
+                if following is not None:
+                    pending.append((following, pool.submit(nodes, following)))
+                yield start, future.result()
+        finally:
+            for _, future in pending:
+                future.cancel()
+
+
+def _block_layers(start, n_block, G, q, point_of, angle_idx, f, inside, ok, reach, branch, comp,
+                  layers, rejected) -> None:
+    """The layers and rejection counts of one chunk of points (``point_of`` is non-decreasing:
+    the nodes of one point are one slice, so no per-point mask over the chunk is needed)."""
+    bounds = np.searchsorted(point_of, np.arange(n_block + 1))
+    reach = reach.reshape(n_block, G)
+    no_ik = np.sum(reach == 0, axis=1)
+    # targets with an IK solution but no in-limit node
+    has_node = np.zeros((n_block, G), dtype=bool)
+    has_node[point_of, angle_idx] = True
+    outside = np.sum((reach > 0) & ~has_node, axis=1)
+    nodes = np.diff(bounds)
+    feasible = np.diff(np.concatenate(([0], np.cumsum(ok, dtype=np.int64)))[bounds])
+    violated = ~inside
+    running = np.concatenate((np.zeros((1, violated.shape[1]), np.int64), np.cumsum(violated, axis=0)))
+    per_constraint = np.diff(running[bounds], axis=0)
+    for local in range(n_block):
+        a, b = bounds[local], bounds[local + 1]
+        keep = ok[a:b]
+        layers[start + local] = Layer(q[a:b][keep], angle_idx[a:b][keep], f[a:b][keep], branch[a:b][keep])
+        reasons = {"targets": G, "no_ik": int(no_ik[local]), "outside_joint_limits": int(outside[local]),
+                   "nodes": int(nodes[local]), "feasible_nodes": int(feasible[local])}
+        for j, name in enumerate(comp.h_names):
+            reasons[name] = int(per_constraint[local, j])
+        rejected[start + local] = reasons
+
+
+def _record_cells(start, n_block, point_of, angle_idx, f, inside, ok, reach, G, row_of, col_of,
                   cell_cost, cell_key, cell_reach) -> None:
     """Fold one chunk's nodes into the recorded map cells (vectorised)."""
     rows = row_of[start:start + n_block]
@@ -208,9 +267,9 @@ def _record_cells(start, n_block, point_of, angle_idx, f, h, ok, reach, G, comp,
     keep = (r >= 0) & (c >= 0)
     if not keep.any():
         return
-    r, c, fk, hk, okk = r[keep], c[keep], f[keep], h[keep], ok[keep]
+    r, c, fk, okk = r[keep], c[keep], f[keep], ok[keep]
     np.minimum.at(cell_cost, (r[okk], c[okk]), fk[okk])
-    bad = ~within_bounds(hk, comp.h_lower, comp.h_upper)  # the node screen's own rule
+    bad = ~inside[keep]  # the node screen's own rule
     first = np.where(bad.any(axis=1), FIRST_CONSTRAINT + np.argmax(bad, axis=1), NON_FINITE)
     key = bad.sum(axis=1).astype(np.int64) * 256 + first
     np.minimum.at(cell_key, (r[~okk], c[~okk]), key[~okk])
