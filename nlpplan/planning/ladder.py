@@ -142,7 +142,7 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad.
 
     The points are taken in chunks of about ``chunk_targets`` targets (bounded memory). With
-    ``threads`` > 1 (default: the compiled problem's :meth:`~CompiledProblem.threads_used`, else
+    ``threads`` > 1 (default: the calling method's ``threads`` option, :mod:`nlpplan.cores`, else
     every core) the closed-form IK of the next chunks runs in worker threads while the screen of
     the current one is evaluated (itself mapped over the threads); the chunks are independent
     and taken in order, so the ladder is the same, bit for bit, as a serial build.
@@ -165,7 +165,7 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cell_cost = np.full((map_rows.size, map_cols.size), np.inf)
     cell_key = np.full((map_rows.size, map_cols.size), np.iinfo(np.int64).max)
     cell_reach = np.zeros((map_rows.size, map_cols.size), dtype=bool)
-    count = resolve_threads(threads if threads is not None else comp.threads)
+    count = resolve_threads(threads)
     # The numeric IK (robots without a closed form) calls CasADi functions: not from threads.
     chunks = _chunk_nodes(problem, points, angles, spin, per_chunk, count if has_closed_form(robot) else 1)
     for start, (q, target, reach, branch) in chunks:
