@@ -125,7 +125,7 @@ def _compile_one(fn: ca.Function, name: str, lib: Path, digest: str, cc: str) ->
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     on_compile=None, _retry: bool = False):
+                     on_compile=None, options: dict | None = None, _retry: bool = False):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -134,6 +134,7 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     concurrently, as many at once as the process has cores. ``key`` names the cache entry: it
     must identify everything the code depends on (the caller hashes the functions' serialisation).
     ``on_compile()`` is called once before compiling (a cache miss), so the caller can say so.
+    ``options`` (by function name) are passed to ``casadi.external`` when loading.
 
     Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
     compiler exists or compiling failed (said once): the caller keeps the functions as built.
@@ -164,13 +165,14 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
         spent = time.perf_counter() - t0
         _compiling[0] += spent
     try:
-        loaded = {name: ca.external(name, str(libs[group])) for group, (names, _) in layout.items()
-                  for name in names}
+        loaded = {name: ca.external(name, str(libs[group]), dict((options or {}).get(name, {})))
+                  for group, (names, _) in layout.items() for name in names}
     except RuntimeError:  # a damaged or foreign library in the cache: rebuild it once
         if not missing and not _retry:
             for lib in libs.values():
                 lib.unlink(missing_ok=True)
-            functions, more = compiled_library(layout, key, build, on_compile=on_compile, _retry=True)
+            functions, more = compiled_library(layout, key, build, on_compile=on_compile, options=options,
+                                               _retry=True)
             return functions, spent + more
         _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
                   f"CasADi's virtual machine (correct, but slower); clear {folder}")
@@ -180,6 +182,8 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
 
 def _compile_groups(cc: str, layout, missing, libs, functions) -> None:
     """Generate and compile each missing group's C file, as many at once as there are cores."""
+    import time
+
     from ..cores import available_cores
 
     folder = next(iter(libs.values())).parent
@@ -195,18 +199,28 @@ def _compile_groups(cc: str, layout, missing, libs, functions) -> None:
             src.write_text(gen.dump())
             out = Path(tmp) / libs[group].name
             commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"], out, libs[group]))
+        deadline = time.monotonic() + 900
         try:
             while commands or running:
                 while commands and len(running) < available_cores():
-                    command, out, lib = commands.pop(0)
-                    running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
-                                                     stderr=subprocess.PIPE), out, lib))
-                proc, out, lib = running.pop(0)
-                _, err = proc.communicate(timeout=900)
-                if proc.returncode != 0:
-                    last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
-                    raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
-                done.append((out, lib))
+                    command, out, lib = commands.pop(0)  # largest first: the layout's order
+                    with open(f"{out}.err", "wb") as err_file:  # a file: a full pipe would block gcc
+                        running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
+                                                         stderr=err_file), out, lib))
+                finished = [job for job in running if job[0].poll() is not None]
+                if not finished:  # a free core takes the next file as soon as any compile ends
+                    if time.monotonic() > deadline:
+                        raise subprocess.TimeoutExpired(cc, 900)
+                    time.sleep(0.005)
+                    continue
+                for job in finished:
+                    running.remove(job)
+                    proc, out, lib = job
+                    err = Path(f"{out}.err").read_bytes()
+                    if proc.returncode != 0:
+                        last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
+                        raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
+                    done.append((out, lib))
         finally:  # never leave a compiler running (a timeout or a failed sibling)
             for proc, _, _ in running:
                 proc.kill()

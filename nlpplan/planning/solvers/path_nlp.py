@@ -33,7 +33,7 @@ from ... import progress
 from ...cores import resolve_threads
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
-BLOCKS_VERSION = "pt-blocks-1"
+BLOCKS_VERSION = "pt-blocks-2"
 
 
 @dataclass
@@ -61,10 +61,7 @@ def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
                  ca.Function("pt_grad_f", [q, p], [f, ca.gradient(f, q)], ["q", "p"], ["f", "grad"]),
                  ca.Function("pt_jac_g", [q, p], [g, ca.jacobian(g, q)], ["q", "p"], ["g", "jac"]),
                  ca.Function("pt_hess", [q, p, sigma, lam], [ca.triu(hess)], ["q", "p", "sigma", "lam"],
-                             ["hess"]),
-                 # Never evaluated, but CasADi's IPOPT interface builds a derivative of the NLP's
-                 # f and g at set-up (its "nlp_grad"), so a compiled f and g must have one.
-                 pt_f.jacobian(), pt_g.jacobian()]
+                             ["hess"])]
     return {fn.name(): fn for fn in functions}
 
 
@@ -72,11 +69,15 @@ def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
 #: on the seed path's problem (2-core VM, gcc 12): the Hessian (55,000 instructions) compiles in
 #: ~1.5 s at -O0 and runs at ~35 µs per point, against ~20 s and ~19 µs at -O1 (register
 #: allocation dominates); the constraint Jacobian runs nearly as fast at -O0 (11.5 against
-#: 10.6 µs) for a tenth of the compile. ``jac_pt_f``/``jac_pt_g`` must live in the library of
-#: ``pt_f``/``pt_g`` (CasADi looks a derivative up beside its function); ∇f gains from -O1.
+#: 10.6 µs) for a tenth of the compile; f, g and ∇f are small and gain from -O1.
 CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
-              "nlp_fg": (("pt_f", "pt_g", "pt_jac_g", "jac_pt_f", "jac_pt_g"), ("-O0",)),
-              "nlp_grad": (("pt_grad_f",), ("-O1",))}
+              "nlp_jac": (("pt_jac_g",), ("-O0",)),
+              "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
+#: CasADi's IPOPT interface builds a derivative of the NLP's f and g at set-up (its "nlp_grad",
+#: for multipliers nlpplan does not ask for: ``calc_lam_p = False``), so the compiled f and g
+#: must claim one; finite differences serve, and are never evaluated (``n_call_nlp_grad = 0``,
+#: tested). Without this the two Jacobians (28,000 instructions) would have to be compiled too.
+EXTERNAL_OPTIONS = {"pt_f": {"enable_fd": True}, "pt_g": {"enable_fd": True}}
 
 
 def _definition_source() -> str:
@@ -116,7 +117,8 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
         def say():
             progress.update(stage, 0, 1)
 
-        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp), on_compile=say)
+        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp), on_compile=say,
+                                            options=EXTERNAL_OPTIONS)
         if spent:
             progress.update(stage, 1, 1)
     compiled = functions is not None
