@@ -313,3 +313,20 @@ def test_the_threads_option_reaches_every_evaluation_of_the_call(monkeypatch):
             assert ("screen", 2) in seen
         else:
             assert {t for _, t in seen} == {1}
+
+
+def test_dwell_ties_between_twins_go_to_the_posture_nearest_mid_range():
+    """The dwell multi-start compares answers of equal objective (a posture and its ±2π twin
+    give the same pose): last-bit noise must not choose, the DP's mid-range rule does."""
+    p = nlpplan.load_problem(PROBLEMS / "bonnet_point.toml")
+    sol = nlpplan.solve(p, "ipopt")
+    lim = p.robot.joint_limits
+    q, f = sol.q[0], sol.fun
+    twin = q.copy()
+    twin[5] += -2 * math.pi if q[5] > 0 else 2 * math.pi  # q6's twin: inside its ±400° range here
+    assert lim[5, 0] <= twin[5] <= lim[5, 1]
+    mid, span = lim.mean(axis=1), lim[:, 1] - lim[:, 0]
+    assert np.sum(np.abs(q - mid) / span) < np.sum(np.abs(twin - mid) / span)  # the centred one won
+    assert not ipopt_mod._better_dwell(p, f * (1 - 1e-12), twin, f, q)  # a tie keeps the centred one
+    assert ipopt_mod._better_dwell(p, f * (1 + 1e-12), q, f, twin)
+    assert ipopt_mod._better_dwell(p, f * (1 - 1e-6), twin, f, q)  # a real improvement wins

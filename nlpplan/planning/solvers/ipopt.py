@@ -451,6 +451,21 @@ def _dwell_given_start(problem, options, initial_q, warm_solution):
     return q0.reshape(6)
 
 
+def _better_dwell(problem, f: float, q: np.ndarray, best_f: float, best_q: np.ndarray) -> bool:
+    """Whether a checked dwell answer beats the best so far: a lower objective, or within the DP's
+    tie tolerance the posture nearest the joints' mid-range (as the DP's start rule), so that
+    last-bit noise cannot pick between a posture and its ±2π twin (same pose, same objective)."""
+    from .dp import TIE_RTOL
+
+    if f < best_f - TIE_RTOL * abs(best_f):
+        return True
+    if f > best_f + TIE_RTOL * abs(best_f):
+        return False
+    limits = problem.robot.joint_limits
+    mid, span = limits.mean(axis=1), limits[:, 1] - limits[:, 0]
+    return float(np.sum(np.abs(q - mid) / span)) < float(np.sum(np.abs(best_q - mid) / span))
+
+
 def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
     t0 = time.perf_counter()
     given = _dwell_given_start(problem, options, initial_q, warm_solution)
@@ -491,7 +506,7 @@ def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
             status = _status(stats)
             passes = status in ("optimal", "feasible") and check(problem, q[None, :])[1]
             last = (f, q, stats)
-            if passes and (best is None or f < best[0]):
+            if passes and (best is None or _better_dwell(problem, f, q, best[0], best[1])):
                 best = (f, q, stats)
         if best is not None:
             break
