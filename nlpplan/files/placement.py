@@ -36,12 +36,21 @@ def _problem_from_text(text: str, path: str):
     return _WORKER_PROBLEMS[key]
 
 
-def evaluate_chunk(text: str, path: str, offsets: list, method: str, options: dict) -> list[dict]:
-    """Rows of one chunk of candidates (plain data in and out: picklable, deterministic)."""
+def evaluate_chunk(text: str, path: str, offsets: list, method: str, options: dict,
+                   threads: int | None = None) -> list[dict]:
+    """Rows of one chunk of candidates (plain data in and out: picklable, deterministic).
+
+    ``threads``: of each evaluation (None: every core). A Dask task gets 1: the workers already
+    use the cores, and each evaluation threading over all of them oversubscribes the machine
+    (measured: 13.8 instead of ~17 candidates/s with 2 workers on 2 cores). Results do not
+    depend on it.
+    """
+    from ..cores import threads_used
     from ..planning.placement import evaluate_offsets, safe_rows
 
     problem = _problem_from_text(text, path)
-    return safe_rows(evaluate_offsets(problem, np.asarray(offsets, dtype=float), method, dict(options)))
+    with threads_used(threads):
+        return safe_rows(evaluate_offsets(problem, np.asarray(offsets, dtype=float), method, dict(options)))
 
 
 def chunks(n: int, size: int) -> list[tuple[int, int]]:
@@ -87,7 +96,7 @@ def dask_sweep(text: str, path: str, offsets: np.ndarray, method: str, options: 
     try:
         spans = chunks(len(offsets), chunk)
         for i, (a, b) in enumerate(spans):
-            futures.append(client.submit(evaluate_chunk, text, path, offsets[a:b].tolist(), method, options,
+            futures.append(client.submit(evaluate_chunk, text, path, offsets[a:b].tolist(), method, options, 1,
                                          key=f"placement-chunk-{i}-{hashlib.sha1(text.encode()).hexdigest()[:8]}",
                                          pure=False, retries=2))
         done = 0
