@@ -330,3 +330,21 @@ def test_dwell_ties_between_twins_go_to_the_posture_nearest_mid_range():
     assert not ipopt_mod._better_dwell(p, f * (1 - 1e-12), twin, f, q)  # a tie keeps the centred one
     assert ipopt_mod._better_dwell(p, f * (1 + 1e-12), q, f, twin)
     assert ipopt_mod._better_dwell(p, f * (1 - 1e-6), twin, f, q)  # a real improvement wins
+
+
+def test_the_lb_minors_function_builds_without_sources(monkeypatch, tmp_path):
+    """A pyc-only install has no source to key the on-disk cache by: build, do not crash or cache."""
+    import inspect
+
+    from nlpplan.model import indices
+
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(indices, "_MINOR_TERMS", [])
+    monkeypatch.setattr(inspect, "getsource", lambda obj: (_ for _ in ()).throw(OSError("no source")))
+    fn = indices._minor_terms_function()
+    J = np.random.default_rng(2).normal(size=(6, 6))
+    det, adj_sq = (float(v) for v in fn(J))
+    assert det == pytest.approx(np.linalg.det(J), rel=1e-10)
+    cof = np.linalg.det(J) * np.linalg.inv(J).T  # cofactors = the 5x5 minors up to sign
+    assert adj_sq == pytest.approx(float(np.sum(cof ** 2)), rel=1e-10)
+    assert not list(tmp_path.glob("lb_minor_terms_*"))

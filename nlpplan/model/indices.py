@@ -191,11 +191,14 @@ def _minor_terms_function() -> ca.Function:
 
     from .codegen import cache_dir
 
-    source = inspect.getsource(_compound_minors) + inspect.getsource(_minor_terms)
-    digest = hashlib.sha256((source + ca.__version__).encode()).hexdigest()[:16]
+    try:
+        source = inspect.getsource(_compound_minors) + inspect.getsource(_minor_terms)
+    except (OSError, TypeError):  # installed without sources: build it, never trust a cached file
+        source = None
+    digest = hashlib.sha256(((source or "") + ca.__version__).encode()).hexdigest()[:16]
     path = cache_dir() / f"lb_minor_terms_{digest}.casadi"
     fn = None
-    if path.exists():
+    if source is not None and path.exists():
         try:
             fn = ca.Function.load(str(path))
         except RuntimeError:
@@ -204,6 +207,8 @@ def _minor_terms_function() -> ca.Function:
         S = ca.SX.sym("JN", 6, 6)
         fn = ca.Function("lb_minor_terms", [S], list(_minor_terms(S)), ["JN"], ["det", "adj_sq"])
         try:
+            if source is None:
+                raise OSError("no source to key the cache by")
             path.parent.mkdir(parents=True, exist_ok=True)
             handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".casadi")
             os.close(handle)
