@@ -166,3 +166,41 @@ def test_indices_stay_finite_at_singularities_limits_and_extreme_stiffness(kuka)
     q = robot.random_configurations(5, seed=3, margin=0.2)
     assert np.all(np.isfinite(indices.normal_stiffness(stiff, q, [0, 0, 1])))
     assert np.all(np.isfinite(indices.directional_compliance(stiff, q, [0, 1, 0])))
+
+
+def _jacobian_in_frame(robot, q, k, at):
+    pose = robot.functions.pose
+    fn = ca.Function("Jk", [pose.q], [pose.jacobian_in_joint_frame(k, at)])
+    return np.array(fn(q))
+
+
+def test_jacobian_in_a_joint_frame_is_the_base_jacobian_rotated_into_it(kuka, abb):
+    """``jacobian_in_joint_frame(k)`` = diag(R, R)^T J with R the base-frame rotation of frame k
+    (of frame 0, the robot base, for k = 0): checked against the numeric frames and Jacobian."""
+    milling = kuka.with_tool(Tool.from_matrix(CROSS_MOUNTED))
+    for robot in (milling, abb):
+        for q in robot.random_configurations(4, seed=8, margin=0.05):
+            frames = robot.joint_frames(q)
+            for at in ("tcp", "flange"):
+                J = robot.jacobian(q, at=at)
+                for k in range(7):
+                    R = robot.base[:3, :3] if k == 0 else frames[k - 1][:3, :3]
+                    want = np.vstack([R.T @ J[:3], R.T @ J[3:]])
+                    np.testing.assert_allclose(_jacobian_in_frame(robot, q, k, at), want, atol=1e-12)
+
+
+def test_singularity_index_is_the_same_in_every_joint_frame_and_free_of_q1(kuka, abb):
+    """L_b is invariant under J -> diag(R, R) J; the expression nlpplan keeps has no q1 in it."""
+    milling = kuka.with_tool(Tool.from_matrix(CROSS_MOUNTED))
+    for robot in (milling, abb):
+        pose = robot.functions.pose
+        for L in (1.0, 0.4):
+            kept = indices.singularity_index_of_pose(pose, L, "tcp")
+            assert not ca.depends_on(kept, pose.q[0])
+            per_frame = ca.Function("lb", [pose.q], [ca.vertcat(*[
+                singularity_index_expr(pose.jacobian_in_joint_frame(k, "tcp"), L) for k in range(7)])])
+            for q in robot.random_configurations(6, seed=9, margin=0.05):
+                want = _lb_numpy(robot.jacobian(q), L)
+                np.testing.assert_allclose(np.array(per_frame(q)).ravel(), want, rtol=1e-12)
+                turned = q + np.array([0.7, 0, 0, 0, 0, 0])
+                assert indices.singularity_index(robot, turned, L=L) == pytest.approx(want, rel=1e-12)

@@ -118,3 +118,24 @@ def test_free_spin_on_a_coaxial_bonnet_warns(tmp_path):
     p = load_problem(path)
     assert "spin = 'free' cannot change the objective" in p.redundancy_warning()
     assert load_problem(PROBLEMS / "bonnet_point.toml").redundancy_warning() is None
+
+
+@pytest.mark.parametrize("name", ["milling_pocket_corners.toml", "bonnet_raster.toml"])
+def test_angle_of_recovers_the_angle_each_point_was_posed_with(name):
+    """Round trip: pose every point at its own random redundant angle (IK), read the angles back."""
+    p = load_problem(PROBLEMS / name)
+    rng = np.random.default_rng(5)
+    want = rng.uniform(-np.pi, np.pi, p.n_points)
+    Q, kept = [], []
+    for k in range(p.n_points):
+        solutions = p.robot.ik(p.target_frames([k], [want[k]])[0, 0])
+        if solutions:
+            Q.append(solutions[0])
+            kept.append(k)
+    assert len(kept) >= p.n_points // 2
+    Q = np.array(Q)
+    # angle_of reads point k's frame at row k: pose rows for the points that have an IK solution
+    full = np.tile(Q[:1], (p.n_points, 1))
+    full[kept] = Q
+    got = p.angle_of(full)[kept]
+    np.testing.assert_allclose(np.angle(np.exp(1j * (got - want[kept]))), 0.0, atol=1e-9)

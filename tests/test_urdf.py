@@ -105,6 +105,18 @@ def test_fk_equals_yourdfpy(imported, name):
     assert np.max(np.abs(got[:, :3, :3] - expected[:, :3, :3])) <= 1e-9        # rad (small angles)
 
 
+@pytest.mark.parametrize("name", CASES)
+def test_singularity_index_of_an_imported_arm_matches_the_base_frame_condition_number(imported, name):
+    """L_b is built in the joint frame where it is shortest; with a base, a flange and tilted link
+    frames it must still equal 6 / sqrt(tr M tr M^-1) of the base-frame Jacobian."""
+    robot = imported[name][1]
+    for q in robot.random_configurations(5, seed=11, margin=0.05):
+        JN = np.diag([1 / 0.6] * 3 + [1] * 3) @ robot.jacobian(q)
+        M = JN @ JN.T
+        want = 6 / np.sqrt(np.trace(M) * np.trace(np.linalg.inv(M)))
+        assert nlpplan.indices.singularity_index(robot, q, L=0.6) == pytest.approx(want, rel=1e-10)
+
+
 def test_builtin_robots_come_back_exactly(imported):
     for name, builtin in (("kuka_plain", "kuka_kr600_r2830"), ("abb_plain", "abb_irb2600")):
         robot = imported[name][1]

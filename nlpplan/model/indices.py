@@ -156,6 +156,26 @@ def singularity_index_expr(J, length: float = 1.0):
     return 6.0 * ca.fabs(det_jn) / ca.sqrt(ca.fmax(tr_m * adj_sq, 1e-300))
 
 
+def singularity_index_of_pose(pose, length: float = 1.0, at: str = "tcp"):
+    """:func:`singularity_index_expr` of ``pose``'s Jacobian at ``at``, built in the joint frame
+    where it is shortest.
+
+    ``L_b`` depends on J only through ``|J_N|_F``, ``|adj J_N|_F`` and ``|det J_N|``, all unchanged
+    by ``J -> diag(R, R) J`` for a rotation R (which commutes with ``blkdiag(I/L, I)``), so the
+    Jacobian may be expressed in any joint frame k (docs/maths.md §3). Each frame's expression is
+    built (a few ms) and the one with the fewest operations kept, lowest k on ties: for the
+    KUKA KR 600 at the TCP that is frame 3, with a 1,356 → 757-operation L_b and a Hessian
+    3× shorter (45,000 → 16,000), which IPOPT evaluates at every point of every iteration.
+    """
+    best, best_size = None, None
+    for k in range(JOINT_COUNT + 1):
+        expr = singularity_index_expr(pose.jacobian_in_joint_frame(k, at), length)
+        size = ca.Function("lb", [pose.q], [expr]).n_instructions()
+        if best_size is None or size < best_size:
+            best, best_size = expr, size
+    return best
+
+
 def _minor_terms(JN):
     """``det J_N`` (Laplace along the last row) and ``|adj J_N|_F^2`` from the 5x5 minors."""
     minors5 = _compound_minors(JN, 5)
@@ -344,7 +364,7 @@ def singularity_index(robot, q, L: float = 1.0, at: str = "tcp"):
 
     def build():
         pose = _pose_symbols(robot)
-        expr = singularity_index_expr(pose.jacobian(at), L)
+        expr = singularity_index_of_pose(pose, L, at)
         return ca.Function("singularity_index", [pose.q], [expr], ["q"], ["Lb"])
 
     f = _cached(robot, ("Lb", float(L), at), build)

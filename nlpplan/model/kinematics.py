@@ -7,7 +7,9 @@ expressions built here. Conventions (docs/maths.md §1–2):
   base → TCP = ``robot.base · T_01 ⋯ T_56 · robot.flange · T_flange_tcp`` (base and flange are the
   identity for hand-typed MDH robots; an imported URDF may need them).
 * Geometric Jacobian rows ``[v; omega]`` in the base frame, at a chosen point ``p``:
-  ``J_i = [z_i x (p - p_i); z_i]``.
+  ``J_i = [z_i x (p - p_i); z_i]``. The same Jacobian with both rows expressed in joint frame k,
+  ``diag(R_0k, R_0k)^T J``, is what quantities invariant under that rotation (``L_b``) are built
+  from: it does not depend on q_1 and is far shorter (docs/maths.md §3).
 * Robot compliance ``C_r = J K^-1 J^T``; a series element at frame {d} adds
   ``G R6 C_d R6^T G^T`` with ``G = [[I, -[r]x], [0, I]]``, ``r = p - p_d``.
 """
@@ -48,16 +50,52 @@ def mdh_link(a, alpha, d, theta) -> ca.SX:
     return _homogeneous(R, p)
 
 
-def joint_frames(mdh: np.ndarray, q, base=None) -> list:
+def joint_links(mdh: np.ndarray, q) -> list:
+    """The six link transforms ``T_{i-1,i}`` (each 4x4 SX). ``mdh`` rows: a, alpha, d, offset (SI)."""
+    links = []
+    for i in range(JOINT_COUNT):
+        a, alpha, d, offset = (float(v) for v in mdh[i])
+        links.append(mdh_link(a, alpha, d, q[i] + offset))
+    return links
+
+
+def joint_frames(mdh: np.ndarray, q, base=None, links=None) -> list:
     """Base-frame poses of frames 1..6 (each 4x4 SX). ``mdh`` rows: a, alpha, d, offset (SI);
     ``base``: optional 4x4 robot base → MDH frame 0 (identity when None)."""
     frames = []
     T = ca.SX.eye(4) if base is None or np.array_equal(base, np.eye(4)) else ca.SX(ca.DM(base))
-    for i in range(JOINT_COUNT):
-        a, alpha, d, offset = (float(v) for v in mdh[i])
-        T = ca.mtimes(T, mdh_link(a, alpha, d, q[i] + offset))
+    for link in links if links is not None else joint_links(mdh, q):
+        T = ca.mtimes(T, link)
         frames.append(T)
     return frames
+
+
+def _inverse_homogeneous(T) -> ca.SX:
+    R, p = T[0:3, 0:3], T[0:3, 3]
+    return _homogeneous(R.T, -ca.mtimes(R.T, p))
+
+
+def jacobian_in_joint_frame(links: list, end: ca.DM, k: int) -> ca.SX:
+    """The geometric Jacobian (rows v; omega) of the point ``T_06 · end`` expressed in joint frame
+    ``k`` (0 = MDH frame 0, before any base transform): ``diag(R_0k, R_0k)^T J``.
+
+    Frames and point are built relative to frame k (inverse links below k, links above), so no
+    base-frame product is formed and q_1 drops out: a rotation of the whole arm about axis 1 is
+    a rotation of frame 0 seen from frame k. Classical result (Renaud 1981; Orin & Schrader 1984):
+    an intermediate frame gives the shortest Jacobian of a 6R arm.
+    """
+    frames = []
+    for i in range(1, JOINT_COUNT + 1):
+        T = ca.SX.eye(4)
+        if i >= k:
+            for j in range(k, i):
+                T = ca.mtimes(T, links[j])
+        else:
+            for j in range(k - 1, i - 1, -1):
+                T = ca.mtimes(T, _inverse_homogeneous(links[j]))
+        frames.append(T)
+    point = ca.mtimes(frames[-1], end)[0:3, 3]
+    return geometric_jacobian(frames, point)
 
 
 def skew(v) -> ca.SX:
@@ -95,6 +133,9 @@ class SymbolicPose:
 
     q: ca.SX
     frames: list  # frames 1..6, base frame, 4x4 each
+    links: list   # the link transforms T_{i-1,i}, 4x4 each
+    flange_to_tcp: ca.DM  # T_6,flange · T_flange,tcp (the TCP in frame 6)
+    flange_in_frame6: ca.DM  # T_6,flange
     T_flange: ca.SX
     T_tcp: ca.SX
     jacobian_tcp: ca.SX
@@ -108,12 +149,18 @@ class SymbolicPose:
     def compliance(self, at: str = "tcp") -> ca.SX:
         return self.compliance_tcp if at == "tcp" else self.compliance_flange
 
+    def jacobian_in_joint_frame(self, k: int, at: str = "tcp") -> ca.SX:
+        """:meth:`jacobian` with both rows expressed in joint frame ``k`` (0..6)."""
+        end = self.flange_to_tcp if at == "tcp" else self.flange_in_frame6
+        return jacobian_in_joint_frame(self.links, end, k)
+
 
 def symbolic_pose(robot, q=None) -> SymbolicPose:
     """Build every kinematic and compliance expression of ``robot`` at the symbol ``q``."""
     if q is None:
         q = ca.SX.sym("q", JOINT_COUNT)
-    frames = joint_frames(robot.mdh, q, robot.base)
+    links = joint_links(robot.mdh, q)
+    frames = joint_frames(robot.mdh, q, robot.base, links=links)
     T_flange = frames[-1]
     if not np.array_equal(robot.flange, np.eye(4)):
         T_flange = ca.mtimes(T_flange, ca.DM(robot.flange))
@@ -123,8 +170,10 @@ def symbolic_pose(robot, q=None) -> SymbolicPose:
     p_tcp, p_flange = T_tcp[0:3, 3], T_flange[0:3, 3]
     J_tcp = geometric_jacobian(frames, p_tcp)
     J_flange = geometric_jacobian(frames, p_flange)
+    flange = ca.DM(robot.flange)
+    local = (links, ca.mtimes(flange, T_ft), flange)
     if robot.joint_stiffness is None:   # kinematics only (imported robot); compliance refuses
-        return SymbolicPose(q, frames, T_flange, T_tcp, J_tcp, J_flange, None, None)
+        return SymbolicPose(q, frames, *local, T_flange, T_tcp, J_tcp, J_flange, None, None)
     K_inv = ca.diag(ca.DM(1.0 / robot.joint_stiffness))
     C_tcp = ca.mtimes(ca.mtimes(J_tcp, K_inv), J_tcp.T)
     C_flange = ca.mtimes(ca.mtimes(J_flange, K_inv), J_flange.T)
@@ -134,7 +183,7 @@ def symbolic_pose(robot, q=None) -> SymbolicPose:
         compliance_d = tool.series.compliance_diagonal
         C_tcp = C_tcp + series_compliance(R_d, p_d, p_tcp, compliance_d)
         C_flange = C_flange + series_compliance(R_d, p_d, p_flange, compliance_d)
-    return SymbolicPose(q, frames, T_flange, T_tcp, J_tcp, J_flange, C_tcp, C_flange)
+    return SymbolicPose(q, frames, *local, T_flange, T_tcp, J_tcp, J_flange, C_tcp, C_flange)
 
 
 class KinematicFunctions:

@@ -206,7 +206,7 @@ class CompiledProblem:
         tool_ref = rotation[:, ref_index]
         fc = d["force_components"]
         La = ix.joint_limit_index_expr(q, robot.joint_limits)
-        Lb = ix.singularity_index_expr(J, problem.constraints.characteristic_length)
+        Lb = ix.singularity_index_of_pose(pose, problem.constraints.characteristic_length, at)
         if problem.task.kind == "milling":
             axis_dir, side_dir, ref_dir = d["axis"], d["side"], d["ref"]
         else:
@@ -538,19 +538,22 @@ class Problem:
     def angle_of(self, Q: np.ndarray) -> np.ndarray:
         """The redundant angle (γ or α, rad) realised by configurations Q (M, 6), one per point."""
         comp = self.compiled()
-        Q = np.atleast_2d(Q)
-        out = np.zeros(Q.shape[0])
-        for k, q in enumerate(Q):
-            frame = np.array(comp.tool_frame(q))
-            axis, ref = frame[:, 0], frame[:, 1]
-            if self.task.kind == "milling":
-                out[k] = math.atan2(ref @ self.task.sides[k], ref @ self.task.refs[k])
-            else:
-                # α of the bonnet axis' tangent part, measured from the zero reference about n
-                # (no check of the precession here: the re-check reports that constraint).
-                dwell = self.task.dwell_points[k]
-                zero = dwell.alpha_zero
-                out[k] = math.atan2(axis @ np.cross(dwell.normal, zero), axis @ zero)
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        n = Q.shape[0]
+        if not n:
+            return np.zeros(0)
+        frames = np.array(comp.tool_frame.map(n, "serial")(Q.T)).reshape(3, n, 3)  # (xyz, point, col)
+        axis, ref = frames[:, :, 0].T, frames[:, :, 1].T                             # (n, 3) each
+        if self.task.kind == "milling":
+            sides, refs = np.asarray(self.task.sides)[:n], np.asarray(self.task.refs)[:n]
+            out = _atan2(_rowwise_dot(ref, sides), _rowwise_dot(ref, refs))
+        else:
+            # α of the bonnet axis' tangent part, measured from the zero reference about n
+            # (no check of the precession here: the re-check reports that constraint).
+            dwell = self.task.dwell_points[:n]
+            zero = np.array([d.alpha_zero for d in dwell])
+            across = np.cross(np.array([d.normal for d in dwell]), zero)
+            out = _atan2(_rowwise_dot(axis, across), _rowwise_dot(axis, zero))
         return np.where(out <= -math.pi, math.pi, out)  # (-pi, pi], as frames.gamma_of
 
     def redundancy_warning(self) -> str | None:
@@ -583,6 +586,17 @@ class Problem:
             warnings.warn(message, RedundancyWarning, stacklevel=3)
             object.__setattr__(self, "_warned_redundancy", True)
         return message
+
+
+def _rowwise_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a[k] @ b[k]`` for every row, through the same matmul kernel (bit for bit)."""
+    return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
+
+
+def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``math.atan2`` element by element: the C library's, which numpy's SIMD arctan2 is not
+    (they differ in the last bit), so angles stay the ones written before vectorising."""
+    return np.array([math.atan2(a, b) for a, b in zip(y.tolist(), x.tolist())])
 
 
 class RedundancyWarning(UserWarning):

@@ -340,24 +340,69 @@ def interpolate_knots(problem, knot_solution) -> np.ndarray:
     lo, hi = problem.robot.joint_limits[:, 0], problem.robot.joint_limits[:, 1]
     Q = np.zeros((M, 6))
     Q[0] = Qk[0]
-    knot_of = {int(k): i for i, k in enumerate(knots)}
     pass_start = problem.task.pass_starts()
-    closed = has_closed_form(problem.robot)
-    if closed:  # every branch of every point at once, then a light walk
-        branches, exists = closed_form_branches(problem.robot, flange_targets(problem.robot, T))
-    for k in range(1, M):
-        if pass_start[k] and k in knot_of:  # a new pass starts on the DP's posture (knots hold it)
-            Q[k] = Qk[knot_of[k]]
-            continue
-        if closed:  # nearest_solutions' rule on the precomputed branches
-            moved = nearest_twin(branches[k], Q[k - 1])
-            dist = np.where(exists[k], np.max(np.abs(moved - Q[k - 1]), axis=1), np.inf)
-            best = int(np.argmin(dist))
-            Q[k] = np.clip(moved[best], lo, hi) if np.isfinite(dist[best]) else Q[k - 1]
-            continue
-        q, _, ok = nearest_solutions(problem.robot, T[k:k + 1], Q[k - 1:k])
-        Q[k] = np.clip(q[0], lo, hi) if ok[0] else Q[k - 1]
-    return Q
+    held = {int(k): Qk[i] for i, k in enumerate(knots) if k > 0 and pass_start[k]}  # new pass: DP's posture
+    if not has_closed_form(problem.robot):
+        for k in range(1, M):
+            if k in held:
+                Q[k] = held[k]
+                continue
+            q, _, ok = nearest_solutions(problem.robot, T[k:k + 1], Q[k - 1:k])
+            Q[k] = np.clip(q[0], lo, hi) if ok[0] else Q[k - 1]
+        return Q
+    branches, exists = closed_form_branches(problem.robot, flange_targets(problem.robot, T))
+    guess = np.column_stack([np.interp(np.arange(M), knots, Qk[:, j]) for j in range(6)])
+    guess[0] = Qk[0]
+    return _track_branches(branches, exists, guess, held, lo, hi)
+
+
+#: Sweeps of :func:`_track_branches` before it walks the rest point by point.
+TRACKING_SWEEPS = 8
+
+
+def _nearest_branch_step(branches, exists, previous, lo, hi):
+    """:func:`~nlpplan.model.ik.nearest_solutions`' rule, batched: for each row, the ±2π twin of
+    the branch nearest ``previous`` (Chebyshev; ties: lower branch), clipped to the limits; the
+    previous posture where no branch exists. ``branches`` (n, B, 6), ``exists`` (n, B)."""
+    moved = nearest_twin(branches, previous[:, None, :])
+    dist = np.where(exists, np.max(np.abs(moved - previous[:, None, :]), axis=2), np.inf)
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(previous.shape[0])
+    chosen = np.clip(moved[rows, best], lo, hi)
+    return np.where(np.isfinite(dist[rows, best])[:, None], chosen, previous)
+
+
+def _track_branches(branches, exists, guess, held, lo, hi) -> np.ndarray:
+    """``Q[k] = step(k, Q[k−1])`` from ``guess[0]`` (rows in ``held`` fixed), as the point-by-point
+    walk computes it, bit for bit, but in a few vectorised sweeps.
+
+    A sweep applies the step to every point at once from the previous sweep's postures. Its
+    first j+1 rows are exact whenever its input's first j rows are (row 0 is given), so a sweep
+    that changes nothing is the walk's result; after :data:`TRACKING_SWEEPS` the rest is walked
+    point by point from the exact prefix. A good guess (the knots' postures, interpolated)
+    settles in two or three sweeps, because the step depends on its input only through the
+    branch and twin it picks.
+    """
+    M = guess.shape[0]
+    held_rows = np.array(sorted(held), dtype=int)
+    held_q = np.array([held[k] for k in held_rows]).reshape(-1, 6)
+    current = guess.copy()
+    exact = 1  # rows [0, exact) are the walk's
+    for _ in range(TRACKING_SWEEPS):
+        swept = current.copy()
+        swept[1:] = _nearest_branch_step(branches[1:], exists[1:], current[:-1], lo, hi)
+        if held_rows.size:
+            swept[held_rows] = held_q
+        same = np.all(swept == current, axis=1)
+        differ = np.flatnonzero(~same[1:]) + 1
+        current = swept
+        if not differ.size:
+            return current
+        exact = int(differ[0]) + 1  # rows up to the first change were computed from exact rows
+    for k in range(exact, M):
+        current[k] = held[k] if k in held else _nearest_branch_step(
+            branches[k:k + 1], exists[k:k + 1], current[k - 1:k], lo, hi)[0]
+    return current
 
 
 #: The grids the dwell point's starts come from, coarse to fine: the first is ``coarse_step_deg``;
