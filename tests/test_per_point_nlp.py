@@ -10,6 +10,8 @@ import warnings
 from dataclasses import replace
 
 import casadi as ca
+import time
+
 import numpy as np
 import pytest
 
@@ -194,6 +196,28 @@ def test_the_compile_does_not_depend_on_the_number_of_points(tmp_path, monkeypat
     sol = nlpplan.solve(nlpplan.load_problem(longer), "ipopt")
     assert sol.success and sol.timings["compile"] == 0.0
     assert sorted(f.name for f in tmp_path.glob("nlp_*.so")) == libraries
+
+
+@needs_compiler
+@pytest.mark.parametrize("file, method", [("milling_path.toml", "dp"), ("milling_path.toml", "greedy"),
+                                          ("milling_path.toml", "conventional"), ("milling_path.toml", "ipopt"),
+                                          ("bonnet_point.toml", "grid"), ("bonnet_point.toml", "pso"),
+                                          ("bonnet_point.toml", "ipopt")])
+def test_every_method_reports_exactly_the_compile_it_ran(tmp_path, monkeypatch, file, method):
+    """On an empty cache each method compiles its screens (and IPOPT its blocks) on first use,
+    inside a ladder build, a warm start, a screening of starts or the re-check: "compile" is the
+    compiler's measured time in the call, no phase keeps any of it, and the parts add up."""
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(codegen, "_loaded", {})
+    problem = nlpplan.load_problem(PROBLEMS / file)
+    before, t0 = codegen.seconds_compiling(), time.perf_counter()
+    sol = nlpplan.solve(problem, method)
+    wall, spent = time.perf_counter() - t0, codegen.seconds_compiling() - before
+    assert sol.success and spent > 0
+    assert sol.timings["compile"] == pytest.approx(spent, rel=1e-9, abs=1e-9)
+    assert sum(v for k, v in sol.timings.items() if k != "total") == pytest.approx(sol.timings["total"], rel=1e-9)
+    assert wall - 0.05 <= sol.timings["total"] <= wall  # every second once: the compile is not also in a phase
+    assert min(sol.timings.values()) >= 0
 
 
 EDITS = {

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import casadi as ca
 
+#: Part of :func:`compiled`'s cache key (the flags its libraries were built with).
 _FLAGS = ["-O2", "-shared", "-fPIC"]
 _warned = False
 _loaded: dict[str, ca.Function] = {}
@@ -60,72 +61,25 @@ def _say_once(message: str) -> None:
 
 
 def compiled(fn: ca.Function) -> ca.Function:
-    """A compiled twin of ``fn`` with the same inputs/outputs, or ``fn`` itself as fallback."""
-    cc = compiler()
-    if cc is None:
-        if os.environ.get("NLPPLAN_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
-            _say_once("no C compiler found: nlpplan evaluates its functions in CasADi's virtual "
-                      "machine (correct, but several times slower); install gcc or set CC")
-        return fn
+    """A compiled twin of ``fn`` with the same inputs/outputs, or ``fn`` itself as fallback.
+
+    A one-file :func:`compiled_library` at ``-O2``, keyed by ``fn``'s serialisation (its
+    content: robot, tool, problem structure; cheaper than generating the source to hash it).
+    """
     name = fn.name()
-    # The serialisation is the function's content (cheaper than generating the source to hash it).
-    digest = content_key(name, fn.serialize(), " ".join(_FLAGS))
-    if digest in _loaded:
-        return _loaded[digest]
-    folder = cache_dir()
-    lib = folder / f"{name}_{digest}.so"
-    if not lib.exists():
-        import time
-
-        from .. import progress
-
-        stage = f"compiling {name} to C (once; cached)"
-        progress.update(stage, 0, 1)
-        t0 = time.perf_counter()
-        try:
-            return _compile_one(fn, name, lib, digest, cc)
-        finally:
-            _compiling[0] += time.perf_counter() - t0
-            progress.update(stage, 1, 1)
-    try:
-        ext = ca.external(name, str(lib))
-    except RuntimeError:  # a damaged or foreign library in the cache: rebuild it
-        lib.unlink(missing_ok=True)
-        return compiled(fn)
-    _loaded[digest] = ext
-    return ext
-
-
-def _compile_one(fn: ca.Function, name: str, lib: Path, digest: str, cc: str) -> ca.Function:
-    """Generate, compile and load ``fn`` as ``lib``; ``fn`` itself when compiling fails (said once)."""
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    gen.add(fn)
-    source = gen.dump()
-    try:
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-            src = Path(tmp) / f"{name}.c"
-            src.write_text(source)
-            out = Path(tmp) / lib.name
-            subprocess.run([cc, *_FLAGS, "-o", str(out), str(src), "-lm"], check=True,
-                           capture_output=True, timeout=600)
-            os.replace(out, lib)
-    except (OSError, subprocess.SubprocessError) as exc:
-        _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
-                  "back to CasADi's virtual machine (correct, but slower)")
+    key = content_key(name, fn.serialize(), " ".join(_FLAGS))
+    if key in _loaded and compiler() is not None:  # NLPPLAN_JIT=0 since: the VM, as asked
+        return _loaded[key]
+    functions, _ = compiled_library({name: ((name,), ("-O2",))}, key, lambda: {name: fn},
+                                    stage=f"compiling {name} to C (once; cached)")
+    if functions is None:
         return fn
-    try:
-        ext = ca.external(name, str(lib))
-    except RuntimeError:
-        _say_once("a library nlpplan just compiled does not load: nlpplan falls back to CasADi's "
-                  "virtual machine (correct, but slower)")
-        return fn
-    _loaded[digest] = ext
-    return ext
+    _loaded[key] = functions[name]
+    return functions[name]
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     on_compile=None, options: dict | None = None, _retry: bool = False):
+                     stage: str | None = None, options: dict | None = None, _retry: bool = False):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -133,7 +87,7 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     cache miss (building them can cost more than loading the library). The files are compiled
     concurrently, as many at once as the process has cores. ``key`` names the cache entry: it
     must identify everything the code depends on (the caller hashes the functions' serialisation).
-    ``on_compile()`` is called once before compiling (a cache miss), so the caller can say so.
+    ``stage`` is the progress message shown while the compiler runs (a cache miss only).
     ``options`` (by function name) are passed to ``casadi.external`` when loading.
 
     Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
@@ -152,18 +106,22 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     spent = 0.0
     missing = [group for group, lib in libs.items() if not lib.exists()]
     if missing:
-        if on_compile is not None:
-            on_compile()
+        from .. import progress
+
+        if stage:
+            progress.update(stage, 0, 1)
         t0 = time.perf_counter()
         try:
             _compile_groups(cc, layout, missing, libs, build())
         except (OSError, subprocess.SubprocessError) as exc:
             _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
                       "back to CasADi's virtual machine (correct, but slower)")
-            _compiling[0] += time.perf_counter() - t0
             return None, time.perf_counter() - t0
-        spent = time.perf_counter() - t0
-        _compiling[0] += spent
+        finally:
+            spent = time.perf_counter() - t0
+            _compiling[0] += spent
+            if stage:
+                progress.update(stage, 1, 1)
     try:
         loaded = {name: ca.external(name, str(libs[group]), dict((options or {}).get(name, {})))
                   for group, (names, _) in layout.items() for name in names}
@@ -171,8 +129,7 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
         if not missing and not _retry:
             for lib in libs.values():
                 lib.unlink(missing_ok=True)
-            functions, more = compiled_library(layout, key, build, on_compile=on_compile, options=options,
-                                               _retry=True)
+            functions, more = compiled_library(layout, key, build, stage=stage, options=options, _retry=True)
             return functions, spent + more
         _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
                   f"CasADi's virtual machine (correct, but slower); clear {folder}")

@@ -50,34 +50,5 @@ def solve(problem, method: str = "ipopt", **options):
             extra = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ModelError(f"method {method!r}: unknown option {key!r}{extra}; allowed: {', '.join(allowed)}")
     checked = check_options(method, METHODS[method], merged)
-    from ...model.codegen import seconds_compiling
-
-    compiling = seconds_compiling()
-    solution = METHODS[method](problem, **checked)  # each honours its ``threads`` (nlpplan.cores)
-    _compile_apart(solution.timings, seconds_compiling() - compiling)
-    return solution
-
-
-#: Phases that may hold a compile not yet counted (first use of a screen while building a ladder
-#: or a warm start); the re-check counts its own (solvers/common.finish), IPOPT its NLP blocks.
-_PHASES_THAT_COMPILE = ("warm_start", "build", "solve")
-
-
-def _compile_apart(timings: dict, spent: float) -> None:
-    """Report the C compile of this call as ``timings["compile"]`` (summary.json, reports).
-
-    ``spent`` is measured exactly (the compiler's wall time in this call). IPOPT counts the
-    compile of its NLP blocks, the re-check its own; a screen compiled on first use inside a
-    warm start or a ladder build (point_screen) is moved here from that phase, in that order.
-    The total is unchanged and no phase goes below zero.
-    """
-    extra = spent - timings.get("compile", 0.0)
-    timings.setdefault("compile", 0.0)
-    for phase in _PHASES_THAT_COMPILE:
-        if extra <= 1e-9:
-            break
-        moved = min(extra, timings.get(phase, 0.0))
-        if moved > 0:
-            timings[phase] -= moved
-            timings["compile"] += moved
-            extra -= moved
+    # each honours its ``threads`` (nlpplan.cores) and keeps its C compile apart (common.PhaseClock)
+    return METHODS[method](problem, **checked)

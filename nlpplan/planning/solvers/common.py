@@ -13,6 +13,34 @@ from ..motion import check_motion, describe_branch_change
 from ..verify import check
 
 
+class PhaseClock:
+    """Wall time per phase of one method call, with the C compile inside each phase kept apart.
+
+    ``lap(phase)`` closes the interval since the previous lap (or since the clock started): the
+    compiler's seconds in it (:func:`~nlpplan.model.codegen.seconds_compiling`, a clock that runs
+    only while a compiler does) go to ``timings["compile"]``, the rest to ``timings[phase]``. A
+    function compiles on its first use, wherever that is (a screen inside a ladder build, IPOPT's
+    blocks inside the NLP build), so each phase reports its own work and "compile" the compile.
+    ``borrow(phase, seconds, compile)`` records work done by an earlier call (a shared ladder, a
+    given warm start), whose own compile stays apart in the same way.
+    """
+
+    def __init__(self):
+        self.timings = {"compile": 0.0}
+        self._wall, self._compiling = time.perf_counter(), seconds_compiling()
+
+    def lap(self, phase: str) -> None:
+        wall, compiling = time.perf_counter(), seconds_compiling()
+        spent = compiling - self._compiling
+        self.timings[phase] = self.timings.get(phase, 0.0) + max(wall - self._wall - spent, 0.0)
+        self.timings["compile"] += spent
+        self._wall, self._compiling = wall, compiling
+
+    def borrow(self, phase: str, seconds: float, compile_s: float = 0.0) -> None:
+        self.timings[phase] = self.timings.get(phase, 0.0) + max(seconds - compile_s, 0.0)
+        self.timings["compile"] += compile_s
+
+
 def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, nfev: int = 0,
            timings: dict | None = None, options: dict | None = None, warnings=(),
            extra: dict | None = None) -> Solution:
@@ -197,17 +225,19 @@ def raise_if_unreachable(problem, ladder) -> None:
         raise InfeasibleError(unreachable_message(problem, ladder, empty[0]) + more)
 
 
-def grid_ladder(problem, ladder, gamma_step_deg: float, angle_min_deg: float, angle_max_deg: float):
-    """``(ladder, reused, build seconds)``: the given ladder (built by another method on the same
-    grid) or a new one on the ``gamma_step_deg`` grid over [angle_min_deg, angle_max_deg)."""
+def grid_ladder(problem, ladder, gamma_step_deg: float, angle_min_deg: float, angle_max_deg: float,
+                clock: PhaseClock, reused_phase: str = "shared_ladder"):
+    """``(ladder, reused)``: the given ladder (built by another method on the same grid, its build
+    time borrowed as ``reused_phase``) or a new one on the ``gamma_step_deg`` grid over
+    [angle_min_deg, angle_max_deg) (``clock`` lapped as "build")."""
     import math
-    import time
 
     from ..ladder import angle_grid, build_ladder
 
     if ladder is not None:
-        return ladder, True, ladder.build_seconds
-    t0 = time.perf_counter()
+        clock.borrow(reused_phase, ladder.build_seconds)
+        return ladder, True
     ladder = build_ladder(problem, angle_grid(math.radians(gamma_step_deg), math.radians(angle_min_deg),
                                               math.radians(angle_max_deg)))
-    return ladder, False, time.perf_counter() - t0
+    clock.lap("build")
+    return ladder, False

@@ -12,12 +12,11 @@ Passes come from the task's per-point ``pass_index`` when it has one (all one pa
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 
 from ...errors import InfeasibleError
-from .common import describe_point, finish, grid_ladder, raise_if_unreachable
+from .common import PhaseClock, describe_point, finish, grid_ladder, raise_if_unreachable
 from .dp import reachable_from
 
 
@@ -41,8 +40,9 @@ def solve_conventional(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: f
                        angle_max_deg: float = 180.0, ladder=None):
     options = {"gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg}
-    ladder, reused, build_s = grid_ladder(problem, ladder, gamma_step_deg, angle_min_deg, angle_max_deg)
-    t1 = time.perf_counter()
+    clock = PhaseClock()
+    ladder, reused = grid_ladder(problem, ladder, gamma_step_deg, angle_min_deg, angle_max_deg, clock,
+                                 reused_phase="build")
     raise_if_unreachable(problem, ladder)
     layers, angles = ladder.layers, ladder.angles
     limits = problem.robot.joint_limits
@@ -69,7 +69,7 @@ def solve_conventional(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: f
         node = int(cand[np.argmin(score)])
         path.append(node)
         q_prev = layer.q[node]
-    t2 = time.perf_counter()
+    clock.lap("solve")
     Q = np.array([layers[k].q[i] for k, i in enumerate(path)])
     at_zero = int(sum(abs(np.angle(np.exp(1j * angles[layers[k].angle_index[i]]))) < 1e-12
                       for k, i in enumerate(path)))
@@ -78,6 +78,6 @@ def solve_conventional(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: f
                f"held per pass ({len(starts)} pass{'es' if len(starts) != 1 else ''})")
     return finish(problem, "conventional", Q, status="feasible", message=message,
                   nfev=ladder.n_evaluations,
-                  timings={"build": build_s, "solve": t2 - t1},
+                  timings=clock.timings,
                   options=options, extra={"ladder_reused": reused, "at_zero": at_zero,
                                           "passes": len(starts)})

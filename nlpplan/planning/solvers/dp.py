@@ -26,7 +26,6 @@ decision can cost at most ``TIE_RTOL`` of the remaining value, so the DP value i
 from __future__ import annotations
 
 import math
-import time
 import warnings
 
 import numpy as np
@@ -37,7 +36,7 @@ from ... import progress
 from ...errors import InfeasibleError
 from ..ladder import MOTION_ROUNDS, angle_grid, build_ladder, tighten_for_motion, transition_bounds
 from ..tolerance import SMOOTHNESS_TOL, within_step
-from .common import describe_point, feed_override_advice, finish, raise_if_unreachable
+from .common import PhaseClock, describe_point, feed_override_advice, finish, raise_if_unreachable
 
 #: Relative tolerance under which two DP values count as tied (then the least motion wins).
 TIE_RTOL = 1e-9
@@ -570,12 +569,12 @@ def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -18
     """
     options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg, "knot_every": knot_every}
-    t0 = time.perf_counter()
+    clock = PhaseClock()
     target = problem if knot_every == 1 else decimated(problem, knot_every)
     step = math.radians(gamma_step_deg)
     if ladder is None:
         ladder = build_ladder(target, angle_grid(step, math.radians(angle_min_deg), math.radians(angle_max_deg)))
-    t1 = time.perf_counter()
+    clock.lap("build")
     raise_if_unreachable(target, ladder)
     path, V, best = run_dp(target, ladder)
     shared = ladder  # what other methods may reuse: the full ladder, not a tightened one
@@ -591,7 +590,7 @@ def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -18
             break  # no grid plan keeps the bounds between the points: the check says so
         ladder, path, V, best = candidate, new_path, new_V, new_best
         rounds += 1
-    t2 = time.perf_counter()
+    clock.lap("solve")
     if path is None:
         k, reachable = first_blocked_segment(target, ladder, return_reachable=True)
         where = (f" between {describe_point(target, k)} and point {k + 1}" if k is not None else "")
@@ -608,7 +607,7 @@ def solve_dp(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float = -18
     if advice:
         warnings.warn(advice, stacklevel=2)
         notes.append(advice)
-    timings = {"build": t1 - t0, "solve": t2 - t1}
+    timings = clock.timings
     nodes = sum(layer.size for layer in ladder.layers)
     message = f"DP optimum on a {gamma_step_deg:g}° grid ({nodes} feasible nodes)"
     if rounds:

@@ -16,14 +16,13 @@ one nearest the joints' mid-range starts.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 from ...cores import honours_threads
 from ...errors import InfeasibleError
 from ..ladder import MOTION_ROUNDS, tighten_for_motion, transition_bounds
-from .common import describe_point, feed_override_advice, finish, grid_ladder, raise_if_unreachable
+from .common import PhaseClock, describe_point, feed_override_advice, finish, grid_ladder, raise_if_unreachable
 from .dp import TIE_RTOL, pick_start, reachable_from
 
 
@@ -61,8 +60,8 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
                  angle_max_deg: float = 180.0, threads: int | None = None, ladder=None):
     options = {"threads": threads, "gamma_step_deg": gamma_step_deg, "angle_min_deg": angle_min_deg,
                "angle_max_deg": angle_max_deg}
-    ladder, reused, build_s = grid_ladder(problem, ladder, gamma_step_deg, angle_min_deg, angle_max_deg)
-    t1 = time.perf_counter()
+    clock = PhaseClock()
+    ladder, reused = grid_ladder(problem, ladder, gamma_step_deg, angle_min_deg, angle_max_deg, clock)
     raise_if_unreachable(problem, ladder)
     path = _greedy_path(problem, ladder)
     rounds, bounds = 0, None
@@ -78,7 +77,7 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
             break
         ladder = candidate
         rounds += 1
-    t2 = time.perf_counter()
+    clock.lap("solve")
     Q = np.array([ladder.layers[k].q[i] for k, i in enumerate(path)])
     message = f"greedy single-step descent on a {gamma_step_deg:g}° grid"
     if rounds:
@@ -86,8 +85,7 @@ def solve_greedy(problem, *, gamma_step_deg: float = 1.0, angle_min_deg: float =
                     "straight-line moves crossed a posture bound between the points")
     return finish(problem, "greedy", Q, status="feasible", message=message,
                   nfev=ladder.n_evaluations,
-                  timings={("shared_ladder" if reused else "build"):  # shared: built by the DP
-                           build_s, "solve": t2 - t1},
+                  timings=clock.timings,  # a ladder shared by the DP: "shared_ladder"
                   options=options, extra={"ladder_reused": reused})
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 
 import numpy as np
 
@@ -12,7 +11,7 @@ from ...cores import honours_threads
 from ...errors import ModelError
 from ..ladder import angle_grid, build_ladder, transition_bounds
 from ..tolerance import within_step
-from .common import finish, raise_if_unreachable
+from .common import PhaseClock, finish, raise_if_unreachable
 
 MAX_COMBINATIONS = 2_000_000
 
@@ -22,7 +21,7 @@ def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: f
                angle_max_deg: float = 180.0, spin_step_deg: float | None = None,
                threads: int | None = None):
     """Dwell point: every grid angle (0.1° default). Path: every node combination (small only)."""
-    t0 = time.perf_counter()
+    clock = PhaseClock()
     is_path = problem.n_points > 1
     if gamma_step_deg is None:
         gamma_step_deg = 10.0 if is_path else 0.1
@@ -44,12 +43,13 @@ def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: f
             if layer.size and (best is None or layer.cost.min() < best[0]):
                 i = int(np.argmin(layer.cost))
                 best = (float(layer.cost[i]), layer.q[i])
-        t1 = time.perf_counter()
+        clock.lap("build")
+        clock.timings["solve"] = 0.0
         if best is None:
             raise_if_unreachable(problem, ladder)
         return finish(problem, "grid", best[1][None, :], status="feasible",
                       message=f"best of a {gamma_step_deg:g}° grid", nfev=evaluations,
-                      timings={"build": t1 - t0, "solve": 0.0}, options=options)
+                      timings=clock.timings, options=options)
     ladder = build_ladder(problem, angles)
     raise_if_unreachable(problem, ladder)
     sizes = [layer.size for layer in ladder.layers]
@@ -58,14 +58,15 @@ def solve_grid(problem, *, gamma_step_deg: float | None = None, angle_min_deg: f
         raise ModelError(f"grid (brute force) would enumerate {combos:.3g} node combinations "
                          f"(limit {MAX_COMBINATIONS:.0e}); use a coarser gamma_step_deg, fewer points, or dp")
     Q, total = brute_force(problem, ladder)
-    t1 = time.perf_counter()
+    clock.lap("build")
+    clock.timings["solve"] = 0.0
     if Q is None:
         from ...errors import InfeasibleError
 
         raise InfeasibleError("no combination of grid postures satisfies the smoothness bound")
     return finish(problem, "grid", Q, status="feasible",
                   message=f"brute force over {combos} combinations of a {gamma_step_deg:g}° grid",
-                  nfev=ladder.n_evaluations, timings={"build": t1 - t0, "solve": 0.0}, options=options,
+                  nfev=ladder.n_evaluations, timings=clock.timings, options=options,
                   extra={"combinations": combos})
 
 

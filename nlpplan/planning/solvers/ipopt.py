@@ -21,7 +21,6 @@ IPOPT never prints to the terminal; its own output goes to ``log_file`` when one
 from __future__ import annotations
 
 import math
-import time
 
 import casadi as ca
 import numpy as np
@@ -32,7 +31,7 @@ from ...model.ik import closed_form_branches, flange_targets, has_closed_form, n
 from ..ladder import angle_grid, ik_nodes, transition_bounds
 from ..tolerance import INDEX_RTOL, bound_tolerance, bound_violation, within_bounds
 from ..verify import check
-from .common import describe_point, finish
+from .common import PhaseClock, describe_point, finish
 from .options import check_option
 
 _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible",
@@ -43,7 +42,7 @@ _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
               log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
               codegen: bool = True, threads: int | None = None):
-    """The IPOPT solver of the whole-path NLP, its bounds, the parameter vector, compile seconds.
+    """The IPOPT solver of the whole-path NLP, its bounds and the parameter vector.
 
     The NLP is assembled from per-point blocks (:mod:`.path_nlp`): f, g, ∇f, ∂g/∂q and the
     Hessian of the Lagrangian of one point, mapped over the M points (``threads`` at once), plus
@@ -87,7 +86,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
         lbx = np.concatenate([lbx, lo])
         ubx = np.concatenate([ubx, np.where(rows, hi, lo)])
     p = comp.parameters.ravel()  # column-major vec of the (P, M) matrix = rows of (M, P)
-    return solver, lbx, ubx, lbg, ubg, p, blocks.compile_s
+    return solver, lbx, ubx, lbg, ubg, p
 
 
 def _time_terms(problem, M: int):
@@ -183,43 +182,37 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         return _solve_dwell(problem, options, initial_q=initial_q, warm_solution=warm_solution)
     notes = []
     warm_fun = None
-    warm_compile = 0.0
+    clock = PhaseClock()
+    clock.timings["warm_start"] = 0.0
     if warm_solution is not None:
         if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
             raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
         Q0, warm_fun = warm_solution.q, warm_solution.fun
-        warm_time = warm_solution.timings.get("total", 0.0)
+        clock.borrow("warm_start", warm_solution.timings.get("total", 0.0), warm_solution.timings.get("compile", 0.0))
         options["warm_start"] = f"{warm_solution.method} solution given"
     elif initial_q is not None:
         Q0 = np.asarray(initial_q, dtype=float)
         if Q0.shape != (M, 6) or not np.all(np.isfinite(Q0)):
             raise ModelError(f"ipopt initial_q must be a finite ({M}, 6) array of joint angles (rad), "
                              f"got shape {Q0.shape}")
-        warm_time = 0.0
     elif warm_start in ("dp", "given"):
         from .dp import solve_dp
 
         warm = solve_dp(problem, gamma_step_deg=gamma_step_deg, knot_every=knot_every)
         notes.extend(warm.warnings)
-        t_interp = time.perf_counter()
         Q0 = warm.q if knot_every == 1 else interpolate_knots(problem, warm)
         warm_fun = warm.fun if knot_every == 1 else None
-        # the warm start is the DP and, on knots, the interpolation to every point; the DP's
-        # first-use compiles count as this run's compile
-        warm_compile = warm.timings.get("compile", 0.0)
-        warm_time = warm.timings.get("total", 0.0) - warm_compile + time.perf_counter() - t_interp
     else:
         from .greedy import solve_greedy
 
         warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
-        warm_compile = warm.timings.get("compile", 0.0)
-        Q0, warm_fun, warm_time = warm.q, warm.fun, warm.timings.get("total", 0.0) - warm_compile
-    t1 = time.perf_counter()
-    solver, lbx, ubx, lbg, ubg, p, compile_s = build_nlp(
+        Q0, warm_fun = warm.q, warm.fun
+    clock.lap("warm_start")  # the DP (or greedy) and, on knots, the interpolation to every point
+    solver, lbx, ubx, lbg, ubg, p = build_nlp(
         problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
         mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)
     lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
-    t2 = time.perf_counter()
+    clock.lap("build")
     def start_vector(Q):
         return Q.ravel() if lbx.size == 6 * M else np.concatenate([Q.ravel(), initial_segment_times(problem, Q)])
 
@@ -245,15 +238,14 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
             tries.append((not ok, float(np.sum(comp_f(problem, q_try))), len(tries), q_try, st))
         _, _, _, Q, stats = min(tries, key=lambda item: item[:3])
         rounds += 1
-    t3 = time.perf_counter()
+    clock.lap("solve")
     status = _status(stats)
     message = _run_message(stats, max_iter)
     if rounds:
         message += (f" ({rounds} re-solve{'s' if rounds > 1 else ''} with bounds tightened at the ends "
                     "of segments whose motion crossed them between the points)")
     count = None if first_count is None else first_count + extra_iterations
-    timings = {"warm_start": warm_time, "compile": compile_s + warm_compile, "build": t2 - t1 - compile_s,
-               "solve": t3 - t2}
+    timings = clock.timings
     extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0}
     return finish(problem, "ipopt", Q, status=status, message=message, nit=count or 0,
                   nfev=int(stats.get("n_call_nlp_f", 0)) if count is not None else 0,
@@ -512,27 +504,25 @@ def _better_dwell(problem, f: float, q: np.ndarray, best_f: float, best_q: np.nd
 
 
 def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
-    t0 = time.perf_counter()
+    clock = PhaseClock()
     given = _dwell_given_start(problem, options, initial_q, warm_solution)
     comp = problem.compiled()
     names = ("max_iter", "tol", "objective_scale", "log_file", "mu_init", "hessian", "linear_solver", "codegen")
     key = ("dwell_nlp",) + tuple(options[n] for n in names)
-    compile_s = 0.0
     if key not in comp._maps:  # the one-point NLP is built once per problem and options
-        *built, compile_s = build_nlp(problem, 1, **{n: options[n] for n in names})
-        comp._maps[key] = tuple(built)
+        comp._maps[key] = build_nlp(problem, 1, **{n: options[n] for n in names})
     solver, lbx, ubx, lbg, ubg, p = comp._maps[key]
-    t1 = time.perf_counter()
+    clock.lap("build")
+    clock.timings["solve"] = 0.0
     stages = iter([("the given start", [given], None)]) if given is not None else \
         _dwell_start_stages(problem, options)
     best = last = None
     nit = nfev = evaluations = n_starts = 0
     tried, nodes, counted = [], None, set()
-    screening = 0.0
     while True:
-        t_stage = time.perf_counter()
-        stage = next(stages, None)
-        screening += time.perf_counter() - t_stage
+        clock.lap("solve")
+        stage = next(stages, None)  # screening a grid of starts is build work
+        clock.lap("build")
         if stage is None:
             break
         label, starts, nodes = stage
@@ -555,8 +545,8 @@ def _solve_dwell(problem, options, *, initial_q=None, warm_solution=None):
                 best = (f, q, stats)
         if best is not None:
             break
-    timings = {"compile": compile_s, "build": t1 - t0 + screening - compile_s,
-               "solve": time.perf_counter() - t1 - screening}
+    clock.lap("solve")
+    timings = clock.timings
     where = "; ".join(tried)
     if best is not None:
         _, q, stats = best

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ... import progress
 from ...cores import resolve_threads
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
@@ -112,15 +111,9 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
     functions, spent = None, 0.0
     if codegen:
-        stage = "compiling the NLP's per-point C code (once, cached)"
-
-        def say():
-            progress.update(stage, 0, 1)
-
-        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp), on_compile=say,
+        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp),
+                                            stage="compiling the NLP's per-point C code (once, cached)",
                                             options=EXTERNAL_OPTIONS)
-        if spent:
-            progress.update(stage, 1, 1)
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)

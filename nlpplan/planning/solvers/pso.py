@@ -7,7 +7,6 @@ where no posture is feasible the particle gets a penalty (``inf``; it never beco
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -15,7 +14,7 @@ from ...cores import honours_threads
 from ...errors import InfeasibleError, ModelError
 from ..ladder import ik_nodes
 from ..tolerance import rows_within_bounds
-from .common import finish
+from .common import PhaseClock, finish
 
 
 def evaluate_angles(problem, alphas: np.ndarray, spins: np.ndarray):
@@ -49,7 +48,8 @@ def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: fl
     options = {"threads": threads, "particles": particles, "iterations": iterations, "inertia": inertia,
                "cognitive": cognitive, "social": social, "seed": seed,
                "angle_min_deg": angle_min_deg, "angle_max_deg": angle_max_deg}
-    t0 = time.perf_counter()
+    clock = PhaseClock()
+    clock.timings["build"] = 0.0
     rng = np.random.default_rng(seed)
     dims = 2 if problem.spin == "free" else 1
     lo = np.array([math.radians(angle_min_deg), -math.pi][:dims])
@@ -75,7 +75,7 @@ def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: fl
         better = f < p_val
         p_best[better], p_val[better], p_q[better] = x[better], f[better], qs[better]
         g = int(np.argmin(p_val))
-    t1 = time.perf_counter()
+    clock.lap("solve")
     if not np.isfinite(p_val[g]):
         raise InfeasibleError("pso found no feasible posture at any sampled angle: the dwell point "
                               "is unreachable under the constraints")
@@ -83,5 +83,5 @@ def solve_pso(problem, *, particles: int = 20, iterations: int = 60, inertia: fl
     # same unit as the grid's and the DP's node counts and IPOPT's evaluations.
     return finish(problem, "pso", p_q[g][None, :], status="feasible",
                   message=f"PSO best after {iterations} iterations of {particles} particles",
-                  nit=iterations, nfev=nodes, timings={"build": 0.0, "solve": t1 - t0},
+                  nit=iterations, nfev=nodes, timings=clock.timings,
                   options=options, extra={"particle_evaluations": nfev})
