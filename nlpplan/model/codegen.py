@@ -79,7 +79,7 @@ def compiled(fn: ca.Function) -> ca.Function:
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     stage: str | None = None, options: dict | None = None, _retry: bool = False):
+                     stage: str | None = None, _retry: bool = False):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -88,7 +88,6 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     concurrently, as many at once as the process has cores. ``key`` names the cache entry: it
     must identify everything the code depends on (the caller hashes the functions' serialisation).
     ``stage`` is the progress message shown while the compiler runs (a cache miss only).
-    ``options`` (by function name) are passed to ``casadi.external`` when loading.
 
     Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
     compiler exists or compiling failed (said once): the caller keeps the functions as built.
@@ -123,13 +122,12 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
             if stage:
                 progress.update(stage, 1, 1)
     try:
-        loaded = {name: ca.external(name, str(libs[group]), dict((options or {}).get(name, {})))
-                  for group, (names, _) in layout.items() for name in names}
+        loaded = {name: ca.external(name, str(libs[group])) for group, (names, _) in layout.items() for name in names}
     except RuntimeError:  # a damaged or foreign library in the cache: rebuild it once
         if not missing and not _retry:
             for lib in libs.values():
                 lib.unlink(missing_ok=True)
-            functions, more = compiled_library(layout, key, build, stage=stage, options=options, _retry=True)
+            functions, more = compiled_library(layout, key, build, stage=stage, _retry=True)
             return functions, spent + more
         _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
                   f"CasADi's virtual machine (correct, but slower); clear {folder}")

@@ -39,6 +39,13 @@ _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible
            "Infeasible_Problem_Detected": "infeasible"}
 
 
+#: CasADi's own set-up options of every IPOPT solver nlpplan builds. Without ``no_nlp_grad``
+#: CasADi builds a derivative of f and g at set-up (its "nlp_grad", for the multipliers of the
+#: parameters, which nlpplan does not ask for: ``calc_lam_p``): 0.25 s at 10,000 points, and the
+#: compiled f and g would have to claim a derivative they do not have.
+NLPSOL_SETUP = {"calc_lam_p": False, "no_nlp_grad": True}
+
+
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
               log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
               codegen: bool = True, threads: int | None = None):
@@ -60,7 +67,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
-            "ipopt.hessian_approximation": hessian, "calc_lam_p": False}
+            "ipopt.hessian_approximation": hessian, **NLPSOL_SETUP}
     if linear_solver == "mumps":
         # AMD ordering: MUMPS' automatic choice spent 2.9 s of 7.4 s (CPU) in the symbolic
         # factorisation of the 10,000-point KKT system, AMD 0.13 s, same iterates (bench/).

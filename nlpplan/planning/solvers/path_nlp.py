@@ -72,11 +72,6 @@ def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
 CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
               "nlp_jac": (("pt_jac_g",), ("-O0",)),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
-#: CasADi's IPOPT interface builds a derivative of the NLP's f and g at set-up (its "nlp_grad",
-#: for multipliers nlpplan does not ask for: ``calc_lam_p = False``), so the compiled f and g
-#: must claim one; finite differences serve, and are never evaluated (``n_call_nlp_grad = 0``,
-#: tested). Without this the two Jacobians (28,000 instructions) would have to be compiled too.
-EXTERNAL_OPTIONS = {"pt_f": {"enable_fd": True}, "pt_g": {"enable_fd": True}}
 
 
 def _definition_source() -> str:
@@ -112,8 +107,7 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
     functions, spent = None, 0.0
     if codegen:
         functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp),
-                                            stage="compiling the NLP's per-point C code (once, cached)",
-                                            options=EXTERNAL_OPTIONS)
+                                            stage="compiling the NLP's per-point C code (once, cached)")
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)
