@@ -21,8 +21,8 @@ class PhaseClock:
     only while a compiler does) go to ``timings["compile"]``, the rest to ``timings[phase]``. A
     function compiles on its first use, wherever that is (a screen inside a ladder build, IPOPT's
     blocks inside the NLP build), so each phase reports its own work and "compile" the compile.
-    ``borrow(phase, seconds, compile)`` records work done by an earlier call (a shared ladder, a
-    given warm start), whose own compile stays apart in the same way.
+    ``borrow(phase, seconds)`` records work done by an earlier call (a shared ladder, a given
+    warm start) as that call reported it: its compile, if any, is in that call's own timings.
     """
 
     def __init__(self):
@@ -36,9 +36,8 @@ class PhaseClock:
         self.timings["compile"] += spent
         self._wall, self._compiling = wall, compiling
 
-    def borrow(self, phase: str, seconds: float, compile_s: float = 0.0) -> None:
-        self.timings[phase] = self.timings.get(phase, 0.0) + max(seconds - compile_s, 0.0)
-        self.timings["compile"] += compile_s
+    def borrow(self, phase: str, seconds: float) -> None:
+        self.timings[phase] = self.timings.get(phase, 0.0) + seconds
 
 
 def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, nfev: int = 0,

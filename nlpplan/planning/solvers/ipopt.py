@@ -195,7 +195,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
             raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
         Q0, warm_fun = warm_solution.q, warm_solution.fun
-        clock.borrow("warm_start", warm_solution.timings.get("total", 0.0), warm_solution.timings.get("compile", 0.0))
+        clock.borrow("warm_start", warm_solution.timings.get("total", 0.0))  # its total, as that method reported it
         options["warm_start"] = f"{warm_solution.method} solution given"
     elif initial_q is not None:
         Q0 = np.asarray(initial_q, dtype=float)
@@ -214,7 +214,9 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
 
         warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
         Q0, warm_fun = warm.q, warm.fun
-    clock.lap("warm_start")  # the DP (or greedy) and, on knots, the interpolation to every point
+    # the DP (or greedy) run here and, on knots, the interpolation to every point; a given start
+    # is checked only, which is set-up ("build")
+    clock.lap("build" if warm_solution is not None or initial_q is not None else "warm_start")
     solver, lbx, ubx, lbg, ubg, p = build_nlp(
         problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
         mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)

@@ -65,10 +65,11 @@ def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
 
 
 #: What goes into which C file, at which optimisation level (compiled concurrently). Measured
-#: on the seed path's problem (2-core VM, gcc 12): the Hessian (55,000 instructions) compiles in
-#: ~1.5 s at -O0 and runs at ~35 µs per point, against ~20 s and ~19 µs at -O1 (register
-#: allocation dominates); the constraint Jacobian runs nearly as fast at -O0 (11.5 against
-#: 10.6 µs) for a tenth of the compile; f, g and ∇f are small and gain from -O1.
+#: on the seed path's problem (2-core VM, gcc 12, L_b in joint frame 3): the Hessian (29,500
+#: instructions) compiles in ~1.0–1.6 s at -O0 and runs at ~21–26 µs per point, against ~6 s and
+#: ~12–16 µs at -O1, -Og or -O1 with lighter register allocation (it dominates the compile); the
+#: constraint Jacobian (5,900) runs at 7.4 µs at -O0 against 5.9 µs at -O1 for a fifth of the
+#: compile; f, g and ∇f are small and gain from -O1.
 CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
               "nlp_jac": (("pt_jac_g",), ("-O0",)),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
