@@ -156,24 +156,24 @@ def singularity_index_expr(J, length: float = 1.0):
     return 6.0 * ca.fabs(det_jn) / ca.sqrt(ca.fmax(tr_m * adj_sq, 1e-300))
 
 
+#: The joint frame L_b's Jacobian is expressed in (docs/maths.md §3): any frame gives the same
+#: value; frame 3 gives the shortest expression on both built-in arms (operations of L_b in frames
+#: 0..6 on the KUKA KR 600: 1129, 716, 746, 562, 664, 610, 783; base frame 1031), as the classical
+#: result for 6R arms predicts (Renaud 1981; Orin & Schrader 1984: an intermediate frame).
+LB_JOINT_FRAME = 3
+
+
 def singularity_index_of_pose(pose, length: float = 1.0, at: str = "tcp"):
-    """:func:`singularity_index_expr` of ``pose``'s Jacobian at ``at``, built in the joint frame
-    where it is shortest.
+    """:func:`singularity_index_expr` of ``pose``'s Jacobian at ``at``, built in joint frame
+    :data:`LB_JOINT_FRAME`.
 
     ``L_b`` depends on J only through ``|J_N|_F``, ``|adj J_N|_F`` and ``|det J_N|``, all unchanged
     by ``J -> diag(R, R) J`` for a rotation R (which commutes with ``blkdiag(I/L, I)``), so the
-    Jacobian may be expressed in any joint frame k (docs/maths.md §3). Each frame's expression is
-    built (a few ms) and the one with the fewest operations kept, lowest k on ties: for the
-    KUKA KR 600 at the TCP that is frame 3, with a 1,356 → 757-operation L_b and a Hessian
-    3× shorter (45,000 → 16,000), which IPOPT evaluates at every point of every iteration.
+    Jacobian may be expressed in any joint frame (docs/maths.md §3). In frame 3, q1 drops out and
+    the KUKA KR 600's L_b takes 757 operations instead of 1,356 and its Hessian 16,000 instead of
+    45,000, which IPOPT evaluates at every point of every iteration.
     """
-    best, best_size = None, None
-    for k in range(JOINT_COUNT + 1):
-        expr = singularity_index_expr(pose.jacobian_in_joint_frame(k, at), length)
-        size = ca.Function("lb", [pose.q], [expr]).n_instructions()
-        if best_size is None or size < best_size:
-            best, best_size = expr, size
-    return best
+    return singularity_index_expr(pose.jacobian_in_joint_frame(LB_JOINT_FRAME, at), length)
 
 
 def _minor_terms(JN):
