@@ -52,3 +52,21 @@ def test_without_a_compiler_nlpplan_falls_back_and_says_so_once(monkeypatch):
     # the planners still work on the VM
     sol = nlpplan.solve(nlpplan.load_problem(PROBLEMS / "milling_path.toml"), "dp", gamma_step_deg=10.0)
     assert sol.success
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_evaluate_with_parameter_rows_equals_the_gathered_parameters(threads):
+    """``rows=`` gathers each node's point parameters into the evaluation buffer; same numbers, bit
+    for bit, as passing the gathered (N, P) matrix (a partial last chunk and its padding too)."""
+    p = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml")
+    comp = p.compiled()
+    n = 1000
+    Q = p.robot.random_configurations(n, seed=4, margin=0.1)
+    rows = np.random.default_rng(2).integers(0, p.n_points, n)
+    for name in ("point_screen", "point_report"):
+        want = comp.evaluate(name, Q, comp.parameters[rows], chunk=256, threads=threads)
+        got = comp.evaluate(name, Q, comp.parameters, chunk=256, threads=threads, rows=rows)
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(got, want))
+        assert not np.array_equal(want[0], comp.evaluate(name, Q, comp.parameters[rows[::-1]], chunk=256)[0])
+    with pytest.raises(ValueError, match="one entry per row"):
+        comp.evaluate("point_screen", Q, comp.parameters, rows=rows[:-1])

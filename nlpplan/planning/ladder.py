@@ -174,9 +174,8 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
         point_of = target // G
         angle_idx = (target % G).astype(np.int32)  # compact: 13 M nodes at 10,000 points x 1°
         branch = branch.astype(np.int8)
-        P = comp.parameters[block[point_of]]
         if q.shape[0]:
-            f, h = comp.evaluate("point_screen", q, P)
+            f, h = comp.evaluate("point_screen", q, comp.parameters, rows=block[point_of])
             n_eval += q.shape[0]
             f = f[:, 0]
             inside = within_bounds(h, comp.h_lower, comp.h_upper)  # (nodes, constraints), once
@@ -307,7 +306,7 @@ def tighten_for_motion(problem, ladder: Ladder, Q: np.ndarray, bounds=None):
         layer = layers[k]
         if layer.size == 0:
             continue
-        _, h = comp.evaluate("point_screen", layer.q, np.repeat(comp.parameters[k:k + 1], layer.size, axis=0))
+        _, h = comp.evaluate("point_screen", layer.q, comp.parameters, rows=np.full(layer.size, k))
         keep = rows_within_bounds(h, lower[k], upper[k])
         layers[k] = Layer(layer.q[keep], layer.angle_index[keep], layer.cost[keep], layer.branch[keep])
     return Ladder(ladder.angles, layers, ladder.rejected, ladder.n_evaluations, ladder.build_seconds,

@@ -259,9 +259,8 @@ def _check_motion(problem, Q: np.ndarray) -> MotionCheck:
 def _check_indices(problem, Qs, seg, local, fraction, note) -> None:
     """L_a, L_b and the custom posture constraints at every sample (data of the segment's start)."""
     comp = problem.compiled()
-    P = comp.parameters[seg[local]] if comp.parameters.shape[0] > int(seg.max()) else \
-        np.repeat(comp.parameters[:1], len(local), axis=0)
-    _, h = comp.evaluate("point_screen", Qs, P)
+    rows = seg[local] if comp.parameters.shape[0] > int(seg.max()) else np.zeros(len(local), dtype=np.intp)
+    _, h = comp.evaluate("point_screen", Qs, comp.parameters, rows=rows)
     for j, name in enumerate(comp.h_names):
         lo_b, hi_b = comp.h_lower[j], comp.h_upper[j]
         col = h[:, j]

@@ -300,8 +300,13 @@ class CompiledProblem:
         return self._maps[key]
 
     def evaluate(self, name: str, Q: np.ndarray, P: np.ndarray, chunk: int = 8192,
-                 threads: int | None = None) -> list[np.ndarray]:
+                 threads: int | None = None, rows: np.ndarray | None = None) -> list[np.ndarray]:
         """Evaluate the function ``name`` on rows of ``Q`` (N, 6) and ``P`` (N, PARAM_SIZE).
+
+        ``rows`` (N,): row i uses the parameters ``P[rows[i]]`` instead (P then holds each point's
+        parameters once, e.g. :attr:`parameters`): they are gathered chunk by chunk straight into
+        the evaluation buffer, so no (N, PARAM_SIZE) copy is made (3 GB for a 1° ladder at 10,000
+        points).
 
         Returns one (N, n_i) array per output. The mapped function runs on fixed-size chunks
         through CasADi's zero-copy buffers (a row-major (W, n) array is the column-major (n, W)
@@ -313,6 +318,10 @@ class CompiledProblem:
         Q = np.asarray(Q, dtype=float)
         P = np.asarray(P, dtype=float)
         n = Q.shape[0]
+        if rows is not None:
+            rows = np.asarray(rows, dtype=np.intp)
+            if rows.shape != (n,):
+                raise ValueError(f"evaluate: rows must have one entry per row of Q ({n}), got {rows.shape}")
         count = resolve_threads(threads)
         fn = self._fast(name)
         outs = [np.zeros((n, int(fn.size1_out(i)))) for i in range(fn.n_out())]
@@ -323,9 +332,12 @@ class CompiledProblem:
             runner = self._runner(name, width, count if width >= 2 * count else 1)
             q_block, p_block, results = runner["q"], runner["p"], runner["out"]
             q_block[:size] = Q[start:start + size]
-            p_block[:size] = P[start:start + size]
+            if rows is None:
+                p_block[:size] = P[start:start + size]
+            else:
+                np.take(P, rows[start:start + size], axis=0, out=p_block[:size])
             q_block[size:] = Q[start]  # padding rows must stay finite: copy a real row
-            p_block[size:] = P[start]
+            p_block[size:] = p_block[0]
             runner["eval"]()
             for i, r in enumerate(results):
                 outs[i][start:start + size] = r[:size]

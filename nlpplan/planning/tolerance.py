@@ -39,9 +39,15 @@ def bound_tolerance(values, lower, upper) -> np.ndarray:
 
 
 def within_bounds(values, lower, upper) -> np.ndarray:
-    """Elementwise: ``values`` satisfy their bounds under the shared rule (NaN never does)."""
+    """Elementwise: ``values`` satisfy their bounds under the shared rule (NaN never does).
+
+    ``bound_violation <= bound_tolerance``, written as ``lower − v <= tol`` and ``v − upper <= tol``:
+    the same decision exactly (a maximum is exact and the tolerance is never negative), without
+    the violation's temporaries (the ladder screens 17 million nodes at 10,000 points x 1°).
+    """
     v = np.asarray(values, dtype=float)
-    return np.isfinite(v) & (bound_violation(v, lower, upper) <= bound_tolerance(v, lower, upper))
+    tol = bound_tolerance(v, lower, upper)
+    return np.isfinite(v) & (np.asarray(lower, float) - v <= tol) & (v - np.asarray(upper, float) <= tol)
 
 
 def rows_within_bounds(values, lower, upper) -> np.ndarray:

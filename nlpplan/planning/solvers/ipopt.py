@@ -428,7 +428,7 @@ def _dwell_nodes(problem, step: float, spins) -> dict:
         evaluations += int(q.shape[0])
         if not q.shape[0]:
             continue
-        f, h = comp.evaluate("point_screen", q, np.repeat(comp.parameters[:1], len(q), axis=0))
+        f, h = comp.evaluate("point_screen", q, comp.parameters, rows=np.zeros(len(q), dtype=np.intp))
         excess = bound_violation(h, comp.h_lower, comp.h_upper)
         inside = within_bounds(h, comp.h_lower, comp.h_upper)
         rel = np.where(inside, 0.0, excess / np.maximum(bound_tolerance(h, comp.h_lower, comp.h_upper)

@@ -26,7 +26,7 @@ def evaluate_angles(problem, alphas: np.ndarray, spins: np.ndarray):
     cost = np.full(n, np.inf)
     best_q = np.full((n, 6), np.nan)
     if q.shape[0]:
-        f, h = comp.evaluate("point_screen", q, np.repeat(comp.parameters[:1], len(q), axis=0))
+        f, h = comp.evaluate("point_screen", q, comp.parameters, rows=np.zeros(len(q), dtype=np.intp))
         ok = rows_within_bounds(h, comp.h_lower, comp.h_upper) & np.isfinite(f[:, 0])
         vals = np.where(ok, f[:, 0], np.inf)
         order = np.lexsort((vals, target))
