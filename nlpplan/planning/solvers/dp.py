@@ -344,14 +344,18 @@ def window_successors(QA: np.ndarray, QB: np.ndarray, V_next: np.ndarray, W_next
     # coordinates are rows, (7, pairs), so every test below runs over contiguous memory.
     i = np.repeat(order_a, counts)
     j = order_b[np.repeat(lo - (np.cumsum(counts) - counts), counts) + np.arange(total)]
-    moved = np.abs(TB.take(j, axis=1) - TA.take(i, axis=1))
     limit = step + SMOOTHNESS_TOL  # within_step, row by row (inf rows: unbounded)
-    ok = moved[joints[0]] <= limit[joints[0]]
-    for r in np.flatnonzero(finite)[1:]:
-        ok &= moved[r] <= limit[r]
-    if not ok.any():
-        return best, arg, W
-    i, j, moved = i[ok], j[ok], moved.compress(ok, axis=1)
+    # One bounded coordinate at a time, the most selective first (the window's joint passes
+    # nearly always: last), keeping only the pairs that pass: the same pairs as testing every
+    # coordinate of every candidate, for a fraction of the memory traffic.
+    rows = [int(r) for r in joints[np.argsort(ratio, kind="stable")] if r != c]
+    rows = rows + [r for r in np.flatnonzero(finite[6:]) + 6] + [c]
+    for r in rows:
+        keep = np.flatnonzero(np.abs(TB[r].take(j) - TA[r].take(i)) <= limit[r])
+        if not keep.size:
+            return best, arg, W
+        if keep.size < i.size:
+            i, j = i.take(keep), j.take(keep)
     vals = V_next[j]
     head = np.concatenate(([True], i[1:] != i[:-1]))
     starts = np.flatnonzero(head)
@@ -362,8 +366,9 @@ def window_successors(QA: np.ndarray, QB: np.ndarray, V_next: np.ndarray, W_next
     tied = finite_low[run] & (vals <= (low + tie_rtol * np.abs(low))[run])
     if not tied.any():
         return best, arg, W  # every successor's value is infinite
-    run, i, j, vals, moved = run[tied], i[tied], j[tied], vals[tied], moved.compress(tied, axis=1)
-    score = W_next[j] + np.sum(moved[:6], axis=0)  # Σ_j |Δq_j| in joint order, as break_ties
+    run, i, j, vals = run[tied], i[tied], j[tied], vals[tied]
+    moved = np.abs(TB[:6].take(j, axis=1) - TA[:6].take(i, axis=1))
+    score = W_next[j] + np.sum(moved, axis=0)  # Σ_j |Δq_j| in joint order, as break_ties
     # Per node of A the least score, then the least V, then the smaller j. Most nodes have one
     # tied successor; only the runs with several are sorted.
     head = np.concatenate(([True], run[1:] != run[:-1]))
