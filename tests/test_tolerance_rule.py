@@ -1,5 +1,7 @@
 """The shared bound rule: the fast elementwise form against its definition."""
 
+import warnings
+
 import numpy as np
 
 from nlpplan.planning.tolerance import INDEX_RTOL, bound_tolerance, bound_violation, within_bounds
@@ -19,7 +21,10 @@ def test_within_bounds_is_violation_at_most_tolerance_exactly():
     # the edge: exactly at the tolerance beyond the upper bound (and one ulp further)
     tol = bound_tolerance(np.array([10.0]), -np.inf, 10.0)[0]
     v[4, 0], v[5, 0] = 10.0 + tol, np.nextafter(10.0 + tol, np.inf)
-    want = np.isfinite(v) & (bound_violation(v, lower, upper) <= bound_tolerance(v, lower, upper))
-    got = within_bounds(v, lower, upper)
+    with np.errstate(invalid="ignore"):
+        want = np.isfinite(v) & (bound_violation(v, lower, upper) <= bound_tolerance(v, lower, upper))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the fast form stays quiet on infinite values
+        got = within_bounds(v, lower, upper)
     assert np.array_equal(got, want)
     assert got.any() and (~got).any() and got[4, 0] == want[4, 0]

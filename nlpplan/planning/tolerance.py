@@ -47,7 +47,8 @@ def within_bounds(values, lower, upper) -> np.ndarray:
     """
     v = np.asarray(values, dtype=float)
     tol = bound_tolerance(v, lower, upper)
-    return np.isfinite(v) & (np.asarray(lower, float) - v <= tol) & (v - np.asarray(upper, float) <= tol)
+    with np.errstate(invalid="ignore"):  # inf − inf at an infinite value: masked by isfinite
+        return np.isfinite(v) & (np.asarray(lower, float) - v <= tol) & (v - np.asarray(upper, float) <= tol)
 
 
 def rows_within_bounds(values, lower, upper) -> np.ndarray:
