@@ -70,3 +70,41 @@ def test_evaluate_with_parameter_rows_equals_the_gathered_parameters(threads):
         assert not np.array_equal(want[0], comp.evaluate(name, Q, comp.parameters[rows[::-1]], chunk=256)[0])
     with pytest.raises(ValueError, match="one entry per row"):
         comp.evaluate("point_screen", Q, comp.parameters, rows=rows[:-1])
+
+
+def _fake_compiler(tmp_path, body: str) -> str:
+    script = tmp_path / "fakecc"
+    script.write_text("#!/bin/sh\n" + body + "\n")
+    script.chmod(0o755)
+    return str(script)
+
+
+def _layout_and_build(problem):
+    comp = problem.compiled()
+    return {"g_screen": (("point_screen",), ("-O0",))}, (lambda: {"point_screen": comp.point_screen})
+
+
+def test_a_background_compile_that_is_cancelled_leaves_no_compiler_running(tmp_path, monkeypatch):
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", _fake_compiler(tmp_path, "sleep 60"))
+    layout, build = _layout_and_build(nlpplan.load_problem(PROBLEMS / "milling_path.toml"))
+    pending = codegen.start_library(layout, "k1", build)
+    procs = [job[0] for job in pending._job.running]
+    assert procs and all(p.poll() is None for p in procs)  # started at once, still running
+    pending.cancel()
+    assert all(p.poll() is not None for p in procs)
+    assert not list((tmp_path / "cache").glob("*.so")) and not list((tmp_path / "cache").glob("tmp*"))
+
+
+def test_a_failing_compiler_falls_back_to_the_vm_and_says_so_once(tmp_path, monkeypatch):
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", _fake_compiler(tmp_path, "echo 'fatal: no space' >&2; exit 3"))
+    monkeypatch.setattr(codegen, "_warned", False)
+    layout, build = _layout_and_build(nlpplan.load_problem(PROBLEMS / "milling_path.toml"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        functions, spent = codegen.start_library(layout, "k2", build).result()
+        again, _ = codegen.compiled_library(layout, "k3", build)
+    assert functions is None and again is None and spent >= 0
+    assert sum("compiling generated C code failed" in str(w.message) for w in caught) == 1
+    assert not list((tmp_path / "cache").glob("*.so"))

@@ -79,7 +79,7 @@ def compiled(fn: ca.Function) -> ca.Function:
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     stage: str | None = None, _retry: bool = False):
+                     stage: str | None = None):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -92,59 +92,120 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
     compiler exists or compiling failed (said once): the caller keeps the functions as built.
     """
-    import time
+    return PendingLibrary(layout, key, build, stage, background=False).result()
 
-    cc = compiler()
-    if cc is None:
-        if os.environ.get("NLPPLAN_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
-            _say_once("no C compiler found: nlpplan evaluates its functions in CasADi's virtual "
-                      "machine (correct, but several times slower); install gcc or set CC")
-        return None, 0.0
-    folder = cache_dir()
-    libs = {group: folder / f"{group}_{key}.so" for group in layout}
-    spent = 0.0
-    missing = [group for group, lib in libs.items() if not lib.exists()]
-    if missing:
+
+def start_library(layout, key: str, build, *, stage: str | None = None) -> "PendingLibrary":
+    """:func:`compiled_library` in two steps: generate the C files and start a compiler for each
+    now (every file at once: nobody polls in between), load with :meth:`PendingLibrary.result`
+    later, so other work runs while they compile (the compilers are separate processes).
+    ``cancel()`` (or the end of the process) stops compilers whose result is no longer wanted."""
+    return PendingLibrary(layout, key, build, stage, background=True)
+
+
+class PendingLibrary:
+    """A :func:`start_library` in progress (see there)."""
+
+    def __init__(self, layout, key, build, stage, background: bool):
+        import time
+
+        self.layout, self.key, self.build, self.stage = layout, key, build, stage
+        self.background = background
+        self.spent, self._job, self._failed = 0.0, None, False
+        self._cc = compiler()
+        if self._cc is None:
+            if os.environ.get("NLPPLAN_JIT", "1").strip().lower() not in ("0", "false", "no", "off"):
+                _say_once("no C compiler found: nlpplan evaluates its functions in CasADi's virtual "
+                          "machine (correct, but several times slower); install gcc or set CC")
+            return
+        self.folder = cache_dir()
+        self.libs = {group: self.folder / f"{group}_{key}.so" for group in layout}
+        self.missing = [group for group, lib in self.libs.items() if not lib.exists()]
+        if not self.missing:
+            return
         from .. import progress
 
         if stage:
             progress.update(stage, 0, 1)
         t0 = time.perf_counter()
         try:
-            _compile_groups(cc, layout, missing, libs, build())
+            self._job = _CompileJob(self._cc, layout, self.missing, self.libs, build(), all_at_once=background)
+            self._job.poll()
         except (OSError, subprocess.SubprocessError) as exc:
-            _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
-                      "back to CasADi's virtual machine (correct, but slower)")
-            return None, time.perf_counter() - t0
+            self._fail(exc)
         finally:
-            spent = time.perf_counter() - t0
-            _compiling[0] += spent
-            if stage:
-                progress.update(stage, 1, 1)
-    try:
-        loaded = {name: ca.external(name, str(libs[group])) for group, (names, _) in layout.items() for name in names}
-    except RuntimeError:  # a damaged or foreign library in the cache: rebuild it once
-        if not missing and not _retry:
-            for lib in libs.values():
-                lib.unlink(missing_ok=True)
-            functions, more = compiled_library(layout, key, build, stage=stage, _retry=True)
-            return functions, spent + more
-        _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
-                  f"CasADi's virtual machine (correct, but slower); clear {folder}")
-        return None, spent
-    return loaded, spent
+            self._clock(time.perf_counter() - t0)
+
+    def _clock(self, seconds: float) -> None:
+        self.spent += seconds
+        _compiling[0] += seconds
+
+    def _fail(self, exc) -> None:
+        if self._job is not None:
+            self._job.cancel()
+        self._failed = True
+        _say_once(f"compiling generated C code failed ({exc.__class__.__name__}): nlpplan falls "
+                  "back to CasADi's virtual machine (correct, but slower)")
+
+    def cancel(self) -> None:
+        if self._job is not None:
+            self._job.cancel()
+            self._job = None
+
+    def result(self, _retry: bool = False):
+        """``(functions by name, seconds this library's compile kept the caller waiting)``."""
+        import time
+
+        if self._cc is None:
+            return None, 0.0
+        if self._job is not None:
+            t0 = time.perf_counter()
+            try:
+                self._job.wait()
+            except (OSError, subprocess.SubprocessError) as exc:
+                self._fail(exc)
+            finally:
+                self._job = None
+                self._clock(time.perf_counter() - t0)
+                if self.stage:
+                    from .. import progress
+
+                    progress.update(self.stage, 1, 1)
+        if self._failed:
+            return None, self.spent
+        try:
+            loaded = {name: ca.external(name, str(self.libs[group]))
+                      for group, (names, _) in self.layout.items() for name in names}
+        except RuntimeError:  # a damaged or foreign library in the cache: rebuild it once
+            if not self.missing and not _retry:
+                for lib in self.libs.values():
+                    lib.unlink(missing_ok=True)
+                again = PendingLibrary(self.layout, self.key, self.build, self.stage, background=False)
+                functions, more = again.result(_retry=True)
+                return functions, self.spent + more
+            _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
+                      f"CasADi's virtual machine (correct, but slower); clear {self.folder}")
+            return None, self.spent
+        return loaded, self.spent
 
 
-def _compile_groups(cc: str, layout, missing, libs, functions) -> None:
-    """Generate and compile each missing group's C file, as many at once as there are cores."""
-    import time
+class _CompileJob:
+    """The C files of the missing groups and their compilers, as many running as there are cores
+    (largest first: the layout's order), or all at once. Never leaves a compiler running: a
+    failure, a timeout, :meth:`cancel` or the end of the process kills what still runs."""
 
-    from ..cores import available_cores
+    TIMEOUT_S = 900
 
-    folder = next(iter(libs.values())).parent
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        commands, done, running = [], [], []
+    def __init__(self, cc: str, layout, missing, libs, functions, all_at_once: bool = False):
+        import time
+        import weakref
+
+        self.cc = cc
+        folder = next(iter(libs.values())).parent
+        folder.mkdir(parents=True, exist_ok=True)
+        self._tmp = tempfile.TemporaryDirectory(dir=folder)
+        tmp = self._tmp.name
+        self.commands, self.done, self.running = [], [], []
         for group in missing:
             names, flags = layout[group]
             gen = ca.CodeGenerator(f"{group}.c", {"with_header": False})
@@ -153,35 +214,63 @@ def _compile_groups(cc: str, layout, missing, libs, functions) -> None:
             src = Path(tmp) / f"{group}.c"
             src.write_text(gen.dump())
             out = Path(tmp) / libs[group].name
-            commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"], out, libs[group]))
-        deadline = time.monotonic() + 900
+            self.commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"], out, libs[group]))
+        self.deadline = time.monotonic() + self.TIMEOUT_S
+        self.all_at_once = all_at_once
+        self._finalizer = weakref.finalize(self, _kill_all, self.running, self._tmp)
+
+    def poll(self) -> bool:
+        """Start compilers on free cores and collect finished ones; True when all have ended well."""
+        import time
+
+        from ..cores import available_cores
+
         try:
-            while commands or running:
-                while commands and len(running) < available_cores():
-                    command, out, lib = commands.pop(0)  # largest first: the layout's order
+            while True:
+                while self.commands and (self.all_at_once or len(self.running) < available_cores()):
+                    command, out, lib = self.commands.pop(0)
                     with open(f"{out}.err", "wb") as err_file:  # a file: a full pipe would block gcc
-                        running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
-                                                         stderr=err_file), out, lib))
-                finished = [job for job in running if job[0].poll() is not None]
-                if not finished:  # a free core takes the next file as soon as any compile ends
-                    if time.monotonic() > deadline:
-                        raise subprocess.TimeoutExpired(cc, 900)
-                    time.sleep(0.005)
-                    continue
+                        self.running.append((subprocess.Popen(command, stdout=subprocess.DEVNULL,
+                                                              stderr=err_file), out, lib))
+                finished = [job for job in self.running if job[0].poll() is not None]
+                if not finished:
+                    if time.monotonic() > self.deadline:
+                        raise subprocess.TimeoutExpired(self.cc, self.TIMEOUT_S)
+                    return not self.commands and not self.running
                 for job in finished:
-                    running.remove(job)
+                    self.running.remove(job)
                     proc, out, lib = job
-                    err = Path(f"{out}.err").read_bytes()
                     if proc.returncode != 0:
+                        err = Path(f"{out}.err").read_bytes()
                         last = err.decode(errors="replace").strip().splitlines()[-1:] or ["?"]
-                        raise subprocess.CalledProcessError(proc.returncode, cc, stderr=last[0])
-                    done.append((out, lib))
-        finally:  # never leave a compiler running (a timeout or a failed sibling)
-            for proc, _, _ in running:
-                proc.kill()
-                proc.wait()
-        for out, lib in done:  # each library appears whole (a concurrent run never sees half)
+                        raise subprocess.CalledProcessError(proc.returncode, self.cc, stderr=last[0])
+                    self.done.append((out, lib))
+        except BaseException:
+            self.cancel()
+            raise
+
+    def wait(self) -> None:
+        """Until every file is compiled; then each library appears whole in the cache (a
+        concurrent run never sees half of one)."""
+        import time
+
+        while not self.poll():
+            time.sleep(0.005)  # a free core takes the next file as soon as any compile ends
+        for out, lib in self.done:
             os.replace(out, lib)
+        self._finalizer()
+
+    def cancel(self) -> None:
+        self._finalizer()
+
+
+def _kill_all(running: list, tmp) -> None:
+    for proc, _, _ in running:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+    running.clear()
+    tmp.cleanup()
 
 
 def content_key(*parts) -> str:

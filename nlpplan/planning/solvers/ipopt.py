@@ -191,35 +191,43 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     warm_fun = None
     clock = PhaseClock()
     clock.timings["warm_start"] = 0.0
-    if warm_solution is not None:
-        if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
-            raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
-        Q0, warm_fun = warm_solution.q, warm_solution.fun
-        clock.borrow("warm_start", warm_solution.timings.get("total", 0.0))  # its total, as that method reported it
-        options["warm_start"] = f"{warm_solution.method} solution given"
-    elif initial_q is not None:
-        Q0 = np.asarray(initial_q, dtype=float)
-        if Q0.shape != (M, 6) or not np.all(np.isfinite(Q0)):
-            raise ModelError(f"ipopt initial_q must be a finite ({M}, 6) array of joint angles (rad), "
-                             f"got shape {Q0.shape}")
-    elif warm_start in ("dp", "given"):
-        from .dp import solve_dp
+    # The NLP's per-point C code (a cache miss only) compiles while the warm start runs.
+    from .path_nlp import cancel_point_blocks, start_point_blocks
 
-        warm = solve_dp(problem, gamma_step_deg=gamma_step_deg, knot_every=knot_every)
-        notes.extend(warm.warnings)
-        Q0 = warm.q if knot_every == 1 else interpolate_knots(problem, warm)
-        warm_fun = warm.fun if knot_every == 1 else None
-    else:
-        from .greedy import solve_greedy
+    start_point_blocks(problem.compiled(), codegen=codegen, hessian=hessian)
+    try:
+        if warm_solution is not None:
+            if warm_solution.q.shape != (M, 6) or not np.all(np.isfinite(warm_solution.q)):
+                raise ModelError("ipopt warm_solution must be a solution of this problem (M x 6 finite q)")
+            Q0, warm_fun = warm_solution.q, warm_solution.fun
+            clock.borrow("warm_start", warm_solution.timings.get("total", 0.0))  # its total, as that method reported it
+            options["warm_start"] = f"{warm_solution.method} solution given"
+        elif initial_q is not None:
+            Q0 = np.asarray(initial_q, dtype=float)
+            if Q0.shape != (M, 6) or not np.all(np.isfinite(Q0)):
+                raise ModelError(f"ipopt initial_q must be a finite ({M}, 6) array of joint angles (rad), "
+                                 f"got shape {Q0.shape}")
+        elif warm_start in ("dp", "given"):
+            from .dp import solve_dp
 
-        warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
-        Q0, warm_fun = warm.q, warm.fun
-    # the DP (or greedy) run here and, on knots, the interpolation to every point; a given start
-    # is checked only, which is set-up ("build")
-    clock.lap("build" if warm_solution is not None or initial_q is not None else "warm_start")
-    solver, lbx, ubx, lbg, ubg, p = build_nlp(
-        problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
-        mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)
+            warm = solve_dp(problem, gamma_step_deg=gamma_step_deg, knot_every=knot_every)
+            notes.extend(warm.warnings)
+            Q0 = warm.q if knot_every == 1 else interpolate_knots(problem, warm)
+            warm_fun = warm.fun if knot_every == 1 else None
+        else:
+            from .greedy import solve_greedy
+
+            warm = solve_greedy(problem, gamma_step_deg=gamma_step_deg)
+            Q0, warm_fun = warm.q, warm.fun
+        # the DP (or greedy) run here and, on knots, the interpolation to every point; a given start
+        # is checked only, which is set-up ("build")
+        clock.lap("build" if warm_solution is not None or initial_q is not None else "warm_start")
+        solver, lbx, ubx, lbg, ubg, p = build_nlp(
+            problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
+            mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)
+    except BaseException:
+        cancel_point_blocks(problem.compiled())  # nobody will collect that compile
+        raise
     lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
     clock.lap("build")
     def start_vector(Q):

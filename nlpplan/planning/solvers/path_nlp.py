@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ...cores import resolve_threads
+from ...model.codegen import content_key
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
 BLOCKS_VERSION = "pt-blocks-2"
@@ -86,6 +87,40 @@ def _definition_source() -> str:
         return ""
 
 
+_STAGE = "compiling the NLP's per-point C code (once, cached)"
+
+
+def _memo(codegen: bool, hessian: str) -> tuple:
+    return ("point_blocks", bool(codegen), hessian == "exact")
+
+
+def _library(comp, hessian: str):
+    """``(cache key, C file layout)`` of ``comp``'s per-point blocks."""
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), comp.point_nlp.serialize())
+    layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
+    return key, layout
+
+
+def start_point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> None:
+    """Start compiling ``comp``'s per-point blocks if the cache lacks them, so the compilers run
+    while the caller does other work (IPOPT: its warm start); :func:`point_blocks` collects them.
+    :func:`cancel_point_blocks` stops compilers nobody will collect."""
+    memo = _memo(codegen, hessian)
+    if not codegen or memo in comp._maps or ("pending",) + memo in comp._maps:
+        return
+    from ...model.codegen import start_library
+
+    key, layout = _library(comp, hessian)
+    comp._maps[("pending",) + memo] = start_library(layout, key, lambda: _symbolic_blocks(comp.point_nlp),
+                                                    stage=_STAGE)
+
+
+def cancel_point_blocks(comp) -> None:
+    """Stop the compilers :func:`start_point_blocks` started that :func:`point_blocks` did not collect."""
+    for memo in [m for m in comp._maps if m[:2] == ("pending", "point_blocks")]:
+        comp._maps.pop(memo).cancel()
+
+
 def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> PointBlocks:
     """The per-point functions of ``comp`` (a CompiledProblem): compiled C when possible.
 
@@ -93,22 +128,24 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
     serialisation: robot, tool, objective, constraint rows; the block definitions; the C files'
     flags), so a new path length or a new problem of the same structure compiles nothing.
     ``hessian = "limited-memory"`` neither builds nor compiles the Hessian block. Progress says
-    "compiling … (once)" while the compiler runs.
+    "compiling … (once)" while the compiler runs; a compile :func:`start_point_blocks` started
+    is collected here, and only the time it still keeps the caller waiting counts as compile.
     """
-    from ...model.codegen import compiled_library, content_key
-
-    memo = ("point_blocks", bool(codegen), hessian == "exact")
+    memo = _memo(codegen, hessian)
     if memo in comp._maps:
         found = comp._maps[memo]
         return PointBlocks(found.functions, found.n_g, found.n_p, found.compiled, 0.0, found.key)
     point_nlp = comp.point_nlp
     n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), point_nlp.serialize())
-    layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
+    key, layout = _library(comp, hessian)
     functions, spent = None, 0.0
     if codegen:
-        functions, spent = compiled_library(layout, key, lambda: _symbolic_blocks(point_nlp),
-                                            stage="compiling the NLP's per-point C code (once, cached)")
+        from ...model.codegen import start_library
+
+        pending = comp._maps.pop(("pending",) + memo, None)
+        if pending is None:
+            pending = start_library(layout, key, lambda: _symbolic_blocks(point_nlp), stage=_STAGE)
+        functions, spent = pending.result()
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)
