@@ -108,3 +108,23 @@ def test_a_failing_compiler_falls_back_to_the_vm_and_says_so_once(tmp_path, monk
     assert functions is None and again is None and spent >= 0
     assert sum("compiling generated C code failed" in str(w.message) for w in caught) == 1
     assert not list((tmp_path / "cache").glob("*.so"))
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+def test_a_background_compile_collected_after_its_timeout_is_not_a_failure(tmp_path, monkeypatch):
+    """The caller may collect long after the compilers ended (a long warm start): that is success,
+    not a timeout (the timeout is for compilers still running)."""
+    import casadi as ca
+    import time
+
+    monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(codegen._CompileJob, "TIMEOUT_S", 0.5)
+    x = ca.SX.sym("x")
+    fn = ca.Function("tiny_square", [x], [x * x])
+    pending = codegen.start_library({"g_tiny": (("tiny_square",), ("-O0",))}, "k4", lambda: {"tiny_square": fn})
+    time.sleep(1.5)  # the compiler is long done; the deadline has passed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        functions, _ = pending.result()
+    assert functions is not None and float(functions["tiny_square"](3.0)) == 9.0
+    assert len(list((tmp_path / "cache").glob("g_tiny_k4.so"))) == 1

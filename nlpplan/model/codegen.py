@@ -160,6 +160,10 @@ class PendingLibrary:
             return None, 0.0
         if self._job is not None:
             t0 = time.perf_counter()
+            if self.stage:  # say it again: other work's progress has been shown since the start
+                from .. import progress
+
+                progress.update(self.stage, 0, 1)
             try:
                 self._job.wait()
             except (OSError, subprocess.SubprocessError) as exc:
@@ -234,9 +238,11 @@ class _CompileJob:
                                                               stderr=err_file), out, lib))
                 finished = [job for job in self.running if job[0].poll() is not None]
                 if not finished:
+                    if not self.commands and not self.running:
+                        return True  # all ended well (however long ago: the caller may poll late)
                     if time.monotonic() > self.deadline:
                         raise subprocess.TimeoutExpired(self.cc, self.TIMEOUT_S)
-                    return not self.commands and not self.running
+                    return False
                 for job in finished:
                     self.running.remove(job)
                     proc, out, lib = job

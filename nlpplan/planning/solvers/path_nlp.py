@@ -44,7 +44,8 @@ class PointBlocks:
     n_g: int                 # rows of g per point
     n_p: int                 # parameters per point
     compiled: bool           # generated C (True) or CasADi's virtual machine
-    compile_s: float         # seconds spent compiling in this call (0 from the cache)
+    compile_s: float         # seconds this call waited for the compiler (generation + the wait in
+                             # point_blocks; a compile started earlier ran meanwhile); 0 from the cache
     key: str                 # the cache key (content hash)
 
 
