@@ -110,7 +110,6 @@ class PendingLibrary:
         import time
 
         self.layout, self.key, self.build, self.stage = layout, key, build, stage
-        self.background = background
         self.spent, self._job, self._failed = 0.0, None, False
         self._cc = compiler()
         if self._cc is None:

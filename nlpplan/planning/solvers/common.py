@@ -44,8 +44,7 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
            timings: dict | None = None, options: dict | None = None, warnings=(),
            extra: dict | None = None) -> Solution:
     """Re-check ``Q`` numerically and build the Solution; success needs the check to pass."""
-    t0 = time.perf_counter()
-    compiling = seconds_compiling()
+    clock = PhaseClock()  # the first use of point_check & co. compiles them: kept apart
     timings = dict(timings or {})
     if Q is None:
         M = problem.n_points
@@ -70,9 +69,9 @@ def finish(problem, method: str, Q, *, status: str, message: str, nit: int = 0, 
     angles = problem.angle_of(Q)
     table.insert(0, "angle", angles)
     table.insert(0, "point", np.arange(len(angles)))
-    compiled_here = seconds_compiling() - compiling  # first use of point_check & co. compiles them
-    timings["check"] = time.perf_counter() - t0 - compiled_here
-    timings["compile"] = timings.get("compile", 0.0) + compiled_here
+    clock.lap("check")
+    timings["check"] = clock.timings["check"]
+    timings["compile"] = timings.get("compile", 0.0) + clock.timings["compile"]
     timings.setdefault("total", sum(v for k, v in timings.items() if k != "total"))
     success = status in ("optimal", "feasible") and feasible
     if status in ("optimal", "feasible") and not feasible:

@@ -44,8 +44,6 @@ class PointBlocks:
     n_g: int                 # rows of g per point
     n_p: int                 # parameters per point
     compiled: bool           # generated C (True) or CasADi's virtual machine
-    compile_s: float         # seconds this call waited for the compiler (generation + the wait in
-                             # point_blocks; a compile started earlier ran meanwhile); 0 from the cache
     key: str                 # the cache key (content hash)
 
 
@@ -134,23 +132,21 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
     """
     memo = _memo(codegen, hessian)
     if memo in comp._maps:
-        found = comp._maps[memo]
-        return PointBlocks(found.functions, found.n_g, found.n_p, found.compiled, 0.0, found.key)
+        return comp._maps[memo]
     point_nlp = comp.point_nlp
     n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
-    key, layout = _library(comp, hessian)
-    functions, spent = None, 0.0
+    functions = None
     if codegen:
-        from ...model.codegen import start_library
-
-        pending = comp._maps.pop(("pending",) + memo, None)
-        if pending is None:
-            pending = start_library(layout, key, lambda: _symbolic_blocks(point_nlp), stage=_STAGE)
-        functions, spent = pending.result()
+        start_point_blocks(comp, codegen=codegen, hessian=hessian)  # unless started already
+        pending = comp._maps.pop(("pending",) + memo)
+        functions, _ = pending.result()
+        key = pending.key
+    else:
+        key, _ = _library(comp, hessian)
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)
-    blocks = PointBlocks(functions, n_g, n_p, compiled, spent, key)
+    blocks = PointBlocks(functions, n_g, n_p, compiled, key)
     comp._maps[memo] = blocks
     return blocks
 
