@@ -315,12 +315,13 @@ def test_the_threads_option_reaches_every_evaluation_of_the_call(monkeypatch):
     from nlpplan.planning.problem import CompiledProblem
 
     seen = []
-    runner, mapped = CompiledProblem._runner, path_nlp._mapped
+    runner, point_map = CompiledProblem._runner, path_nlp._point_map
     monkeypatch.setattr(CompiledProblem, "_runner",
                         lambda self, name, width, threads=1: seen.append(("screen", threads))
                         or runner(self, name, width, threads))
-    monkeypatch.setattr(path_nlp, "_mapped",
-                        lambda fn, M, threads: seen.append(("nlp", threads)) or mapped(fn, M, threads))
+    monkeypatch.setattr(path_nlp, "_point_map",
+                        lambda blocks, name, M, threads, shared=(): seen.append(("nlp", threads))
+                        or point_map(blocks, name, M, threads, shared))
     p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     for threads in (1, 2):
         seen.clear()

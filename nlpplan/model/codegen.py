@@ -79,7 +79,7 @@ def compiled(fn: ca.Function) -> ca.Function:
 
 
 def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]], key: str, build, *,
-                     stage: str | None = None):
+                     stage: str | None = None, append_c: str = ""):
     """Compiled twins of several functions, loaded from one cached library per group.
 
     ``layout`` maps a group name to ``(names of the functions generated into one C file,
@@ -88,28 +88,29 @@ def compiled_library(layout: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
     concurrently, as many at once as the process has cores. ``key`` names the cache entry: it
     must identify everything the code depends on (the caller hashes the functions' serialisation).
     ``stage`` is the progress message shown while the compiler runs (a cache miss only).
+    ``append_c`` is C code appended to every generated file (``key`` must cover it too).
 
     Returns ``(functions by name, seconds spent compiling)``, or ``(None, seconds)`` when no
     compiler exists or compiling failed (said once): the caller keeps the functions as built.
     """
-    return PendingLibrary(layout, key, build, stage, background=False).result()
+    return PendingLibrary(layout, key, build, stage, background=False, append_c=append_c).result()
 
 
-def start_library(layout, key: str, build, *, stage: str | None = None) -> "PendingLibrary":
+def start_library(layout, key: str, build, *, stage: str | None = None, append_c: str = "") -> "PendingLibrary":
     """:func:`compiled_library` in two steps: generate the C files and start a compiler for each
     now (every file at once: nobody polls in between), load with :meth:`PendingLibrary.result`
     later, so other work runs while they compile (the compilers are separate processes).
     ``cancel()`` (or the end of the process) stops compilers whose result is no longer wanted."""
-    return PendingLibrary(layout, key, build, stage, background=True)
+    return PendingLibrary(layout, key, build, stage, background=True, append_c=append_c)
 
 
 class PendingLibrary:
     """A :func:`start_library` in progress (see there)."""
 
-    def __init__(self, layout, key, build, stage, background: bool):
+    def __init__(self, layout, key, build, stage, background: bool, append_c: str = ""):
         import time
 
-        self.layout, self.key, self.build, self.stage = layout, key, build, stage
+        self.layout, self.key, self.build, self.stage, self.append_c = layout, key, build, stage, append_c
         self.spent, self._job, self._failed = 0.0, None, False
         self._cc = compiler()
         if self._cc is None:
@@ -128,7 +129,8 @@ class PendingLibrary:
             progress.update(stage, 0, 1)
         t0 = time.perf_counter()
         try:
-            self._job = _CompileJob(self._cc, layout, self.missing, self.libs, build(), all_at_once=background)
+            self._job = _CompileJob(self._cc, layout, self.missing, self.libs, build(), all_at_once=background,
+                                    append_c=append_c)
             self._job.poll()
         except (OSError, subprocess.SubprocessError) as exc:
             self._fail(exc)
@@ -183,13 +185,18 @@ class PendingLibrary:
             if not self.missing and not _retry:
                 for lib in self.libs.values():
                     lib.unlink(missing_ok=True)
-                again = PendingLibrary(self.layout, self.key, self.build, self.stage, background=False)
+                again = PendingLibrary(self.layout, self.key, self.build, self.stage, background=False,
+                                       append_c=self.append_c)
                 functions, more = again.result(_retry=True)
                 return functions, self.spent + more
             _say_once("a compiled library in the nlpplan cache does not load: nlpplan falls back to "
                       f"CasADi's virtual machine (correct, but slower); clear {self.folder}")
             return None, self.spent
         return loaded, self.spent
+
+    def library_of(self, name: str) -> Path:
+        """The shared library that holds the compiled function ``name`` (after :meth:`result`)."""
+        return next(self.libs[group] for group, (names, _) in self.layout.items() if name in names)
 
 
 class _CompileJob:
@@ -199,7 +206,7 @@ class _CompileJob:
 
     TIMEOUT_S = 900
 
-    def __init__(self, cc: str, layout, missing, libs, functions, all_at_once: bool = False):
+    def __init__(self, cc: str, layout, missing, libs, functions, all_at_once: bool = False, append_c: str = ""):
         import time
         import weakref
 
@@ -215,7 +222,7 @@ class _CompileJob:
             for name in names:
                 gen.add(functions[name])
             src = Path(tmp) / f"{group}.c"
-            src.write_text(gen.dump())
+            src.write_text(gen.dump() + append_c)
             out = Path(tmp) / libs[group].name
             self.commands.append(([cc, *flags, "-shared", "-fPIC", "-o", str(out), str(src), "-lm"], out, libs[group]))
         self.deadline = time.monotonic() + self.TIMEOUT_S

@@ -14,9 +14,12 @@ So only five per-point functions exist as code: ``pt_f``, ``pt_g``, ``pt_grad_f`
 They are generated as C and compiled once per *content* of the
 per-point function (robot, tool, objective, custom terms, constraint rows: its serialisation is
 the cache key), never per number of points, and mapped over the M points in CasADi (``map``,
-``"thread"`` with ``threads`` > 1). The block nonzeros come straight from the mapped outputs:
-column-major, a (n, 6M) horizontal stack of per-point blocks has the nonzeros of the
-block-diagonal (nM, 6M) matrix in the same order.
+compiled, by the loop each library carries (``model/point_loops.py``: chunks of points on a
+persistent pool of ``threads``); in CasADi's virtual machine by ``map``, ``"thread"`` with
+``threads`` > 1). Either way each mapped block is a column of its nonzeros, point after point
+(:func:`_point_map`), and the block nonzeros go straight into the matrices: column-major, a
+(n, 6M) horizontal stack of per-point blocks has the nonzeros of the block-diagonal (nM, 6M)
+matrix in the same order.
 
 Without a compiler (or ``codegen = false``) the same functions run in CasADi's virtual machine:
 same assembly, same numbers (``tests/test_per_point_nlp.py``).
@@ -24,16 +27,18 @@ same assembly, same numbers (``tests/test_per_point_nlp.py``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ...cores import resolve_threads
+from ...model import point_loops
 from ...model.codegen import content_key
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
-BLOCKS_VERSION = "pt-blocks-2"
+BLOCKS_VERSION = "pt-blocks-3"
 
 
 @dataclass
@@ -45,6 +50,8 @@ class PointBlocks:
     n_p: int                 # parameters per point
     compiled: bool           # generated C (True) or CasADi's virtual machine
     key: str                 # the cache key (content hash)
+    libraries: dict = field(default_factory=dict)  # name -> the .so holding it (compiled only)
+    loops: dict = field(default_factory=dict)      # (name, M, threads) -> its MappedPoints, kept alive
 
 
 def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
@@ -95,7 +102,8 @@ def _memo(codegen: bool, hessian: str) -> tuple:
 
 def _library(comp, hessian: str):
     """``(cache key, C file layout)`` of ``comp``'s per-point blocks."""
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), comp.point_nlp.serialize())
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), point_loops.LOOP_C,
+                      comp.point_nlp.serialize())
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
     return key, layout
 
@@ -111,7 +119,7 @@ def start_point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") ->
 
     key, layout = _library(comp, hessian)
     comp._maps[("pending",) + memo] = start_library(layout, key, lambda: _symbolic_blocks(comp.point_nlp),
-                                                    stage=_STAGE)
+                                                    stage=_STAGE, append_c=point_loops.LOOP_C)
 
 
 def cancel_point_blocks(comp) -> None:
@@ -135,18 +143,20 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
         return comp._maps[memo]
     point_nlp = comp.point_nlp
     n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
-    functions = None
+    functions, libraries = None, {}
     if codegen:
         start_point_blocks(comp, codegen=codegen, hessian=hessian)  # unless started already
         pending = comp._maps.pop(("pending",) + memo)
         functions, _ = pending.result()
         key = pending.key
+        if functions is not None:
+            libraries = {name: pending.library_of(name) for name in functions}
     else:
         key, _ = _library(comp, hessian)
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)
-    blocks = PointBlocks(functions, n_g, n_p, compiled, key)
+    blocks = PointBlocks(functions, n_g, n_p, compiled, key, libraries)
     comp._maps[memo] = blocks
     return blocks
 
@@ -203,6 +213,31 @@ def _mapped(fn: ca.Function, M: int, threads: int) -> ca.Function:
     return fn.map(M, "thread", threads) if threads > 1 else fn.map(M, "serial")
 
 
+def _point_map(blocks: PointBlocks, name: str, M: int, threads: int, shared: tuple[bool, ...] = ()):
+    """``call(*inputs) -> outputs``: the per-point function ``name`` over M points, on columns of
+    nonzeros (input j: M·nnz_in(j) values, point after point, or nnz_in(j) where ``shared[j]``;
+    output j: M·nnz_out(j)). Compiled: the library's own loop on ``threads`` pool threads
+    (:class:`~nlpplan.model.point_loops.MappedPoints`); else CasADi's ``map`` in the VM."""
+    fn = blocks.functions[name]
+    library = blocks.libraries.get(name)
+    if library is not None:
+        memo = (name, M, threads, tuple(shared))
+        if memo not in blocks.loops:
+            if name not in blocks.loops:
+                blocks.loops[name] = point_loops.PointLoop(fn, Path(library))
+            blocks.loops[memo] = point_loops.MappedPoints(blocks.loops[name], M, shared, threads)
+        mapped_points = blocks.loops[memo]
+        return lambda *inputs: mapped_points.call(list(inputs))
+    mapped = _mapped(fn, M, threads)
+    shared = tuple(shared) + (False,) * (fn.n_in() - len(shared))
+
+    def call(*inputs):
+        matrices = [ca.repmat(ca.reshape(x, fn.size1_in(j), fn.size2_in(j)), 1, M) if shared[j]
+                    else ca.reshape(x, fn.size1_in(j), fn.size2_in(j) * M) for j, x in enumerate(inputs)]
+        return [ca.vec(out.nz[:]) for out in mapped.call(matrices)]
+    return call
+
+
 def _block_diagonal(block: ca.Sparsity, M: int, n_rows: int, n_cols: int) -> ca.Sparsity:
     """``blockdiag(block, ..., block)`` (M times) in the top-left corner of (n_rows, n_cols)."""
     r, c = block.size1(), block.size2()
@@ -226,41 +261,39 @@ def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, t
     nx = 6 * M + n_times
     x, p = ca.MX.sym("x", nx), ca.MX.sym("p", n_p * M)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g * M + A.size1())
-    Q, P = ca.reshape(x[:6 * M], 6, M), ca.reshape(p, n_p, M)
     s = float(objective_scale)
     dt = x[6 * M:] if n_times else None
 
-    def objective(f_row):
-        f = s * ca.sum2(f_row)
+    def objective(f_points):
+        f = s * ca.sum1(f_points)
         return f + s * time_weight * ca.sum1(dt) if n_times else f
 
-    f = objective(_mapped(fn["pt_f"], M, threads)(Q, P))
-    G = _mapped(fn["pt_g"], M, threads)(Q, P)
+    q = x[:6 * M]
+    f = objective(_point_map(blocks, "pt_f", M, threads)(q, p)[0])
+    g_points = _point_map(blocks, "pt_g", M, threads)(q, p)[0]
     A_mx = ca.MX(A)
-    g = ca.vertcat(ca.vec(G), ca.mtimes(A_mx, x)) if A.size1() else ca.vec(G)
+    g = ca.vertcat(g_points, ca.mtimes(A_mx, x)) if A.size1() else g_points
     nlp = {"x": x, "p": p, "f": f, "g": g}
 
-    f_row, grad = _mapped(fn["pt_grad_f"], M, threads)(Q, P)
-    grad_x = s * ca.vec(grad)
+    f_points, grad = _point_map(blocks, "pt_grad_f", M, threads)(q, p)
+    grad_x = s * grad
     if n_times:
         grad_x = ca.vertcat(grad_x, ca.DM.ones(n_times) * (s * time_weight))
-    grad_f = ca.Function("nlp_grad_f", [x, p], [objective(f_row), grad_x], ["x", "p"], ["f", "grad_f_x"])
+    grad_f = ca.Function("nlp_grad_f", [x, p], [objective(f_points), grad_x], ["x", "p"], ["f", "grad_f_x"])
 
-    G2, J = _mapped(fn["pt_jac_g"], M, threads)(Q, P)
+    G2, J = _point_map(blocks, "pt_jac_g", M, threads)(q, p)
     jac_block = fn["pt_jac_g"].sparsity_out(1)
-    J_full = ca.MX(_block_diagonal(jac_block, M, n_g * M, nx), J.nz[:])
+    J_full = ca.MX(_block_diagonal(jac_block, M, n_g * M, nx), J)
     if A.size1():
         J_full = ca.vertcat(J_full, A_mx)
-        G2 = ca.vertcat(ca.vec(G2), ca.mtimes(A_mx, x))
-    else:
-        G2 = ca.vec(G2)
+        G2 = ca.vertcat(G2, ca.mtimes(A_mx, x))
     jac_g = ca.Function("nlp_jac_g", [x, p], [G2, J_full], ["x", "p"], ["g", "jac_g_x"])
     options = {"grad_f": grad_f, "jac_g": jac_g}
     if hessian == "exact":
-        Lam = ca.reshape(lam_g[:n_g * M], n_g, M)
-        H = _mapped(fn["pt_hess"], M, threads)(Q, P, ca.repmat(s * lam_f, 1, M), Lam)
+        H = _point_map(blocks, "pt_hess", M, threads, shared=(False, False, True))(q, p, s * lam_f,
+                                                                                 lam_g[:n_g * M])[0]
         hess_block = fn["pt_hess"].sparsity_out(0)
-        H_full = ca.MX(_block_diagonal(hess_block, M, nx, nx), H.nz[:])
+        H_full = ca.MX(_block_diagonal(hess_block, M, nx, nx), H)
         options["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H_full],
                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return nlp, options

@@ -1,0 +1,161 @@
+"""A compiled per-point function evaluated over many points, on a persistent thread pool.
+
+IPOPT's callbacks evaluate the per-point blocks (``planning/solvers/path_nlp.py``) over every
+point of the path. CasADi's ``map(M, "thread", n)`` starts n threads per call, gives each a fixed
+share of the points, and enters CasADi's call machinery once per point. Measured on this project's
+2-core VM (the seed 10,000-point path, its Hessian block at the IPOPT solution, 3 interleaved
+rounds, ``bench/``-style medians): 1 thread 164–183 ms per call; CasADi's thread map with 2
+threads 104–143 ms; this module's loop on 2 pool threads 98–107 ms, at 1.9 CPUs busy.
+
+So the per-point C library carries a small loop of its own (:data:`LOOP_C`, appended to the
+generated file and compiled with it): ``nlpplan_point_loop`` calls the generated function for
+points ``[start, end)``, point k's input j at ``in[j] + k·stride_in[j]`` and output j at
+``out[j] + k·stride_out[j]`` (stride 0: the same value for every point). :class:`MappedPoints`
+is that loop as a CasADi function (a ``Callback`` on CasADi's own buffers, nothing copied),
+whose inputs and outputs are the *nonzeros* of ``fn.map(M)``'s, in the same order. With
+``threads`` > 1 it splits the points into :func:`chunks` and runs them on a pool that lives as
+long as the process (``ctypes`` releases the GIL during each C call), so a core that is slowed
+by the host does not hold the other one up: the chunks balance.
+
+The numbers are those of ``fn.map(M)`` bit for bit, whatever the thread count: every point is
+one call of the same compiled function into its own place (``tests/test_point_loops.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+#: The loop compiled into every per-point library (part of that library's cache key).
+LOOP_C = r"""
+/* nlpplan: one generated per-point function over points [start, end) (model/point_loops.py).
+   Point k's input j is at in[j] + k*in_stride[j] (stride 0: shared by all points), its output
+   j at out[j] + k*out_stride[j]; a NULL input or output stays NULL. arg, res, iw and w are
+   the function's work arrays (its sz_arg, sz_res, sz_iw, sz_w), one set per calling thread. */
+typedef int (*nlpplan_point_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+CASADI_SYMBOL_EXPORT int nlpplan_point_loop_int_size(void) { return (int) sizeof(casadi_int); }
+CASADI_SYMBOL_EXPORT int nlpplan_point_loop(nlpplan_point_fn f,
+    casadi_int n_in, const casadi_real** in, const casadi_int* in_stride,
+    casadi_int n_out, casadi_real** out, const casadi_int* out_stride,
+    const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w,
+    casadi_int start, casadi_int end) {
+  casadi_int k, j;
+  for (k = start; k < end; ++k) {
+    for (j = 0; j < n_in; ++j) arg[j] = in[j] ? in[j] + k * in_stride[j] : 0;
+    for (j = 0; j < n_out; ++j) res[j] = out[j] ? out[j] + k * out_stride[j] : 0;
+    if (f(arg, res, iw, w, 0)) return 1;
+  }
+  return 0;
+}
+"""
+
+#: Chunks per thread (a slowed core hands its remaining chunks to the other) and the fewest
+#: points in a chunk (below that, the pool's dispatch, ~20 µs a chunk, is not worth it).
+CHUNKS_PER_THREAD = 8
+MIN_CHUNK_POINTS = 64
+
+_INT = ctypes.c_longlong
+_pools: dict[int, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    with _pools_lock:
+        if threads not in _pools:
+            _pools[threads] = ThreadPoolExecutor(threads, thread_name_prefix="nlpplan-points")
+        return _pools[threads]
+
+
+def chunks(M: int, threads: int) -> list[tuple[int, int]]:
+    """``[(start, end), ...]`` covering ``range(M)`` in order: one piece for 1 thread or few
+    points, else up to ``threads · CHUNKS_PER_THREAD`` of at least ``MIN_CHUNK_POINTS``."""
+    n = 1 if threads <= 1 else min(threads * CHUNKS_PER_THREAD, M // MIN_CHUNK_POINTS)
+    if n <= 1:
+        return [(0, M)]
+    edges = np.linspace(0, M, n + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+class PointLoop:
+    """The generated per-point function ``fn`` and the loop, from the library compiled from them."""
+
+    def __init__(self, fn: ca.Function, library: Path):
+        lib = ctypes.CDLL(str(library))
+        if lib.nlpplan_point_loop_int_size() != ctypes.sizeof(_INT):
+            raise OSError(f"{library.name}: casadi_int is not {ctypes.sizeof(_INT)} bytes")
+        self.name = fn.name()
+        self._library = lib  # keeps the library loaded
+        self._function = ctypes.cast(getattr(lib, self.name), ctypes.c_void_p).value
+        self._loop = lib.nlpplan_point_loop
+        self._loop.restype = ctypes.c_int
+        self._loop.argtypes = [ctypes.c_void_p, _INT, ctypes.c_void_p, ctypes.c_void_p, _INT, ctypes.c_void_p,
+                               ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                               ctypes.c_void_p, _INT, _INT]
+        self.n_in, self.n_out = fn.n_in(), fn.n_out()
+        self.nnz_in = [fn.nnz_in(j) for j in range(self.n_in)]
+        self.nnz_out = [fn.nnz_out(j) for j in range(self.n_out)]
+        self.work = (fn.sz_arg(), fn.sz_res(), fn.sz_iw(), fn.sz_w())
+
+    def run(self, inputs, in_stride, outputs, out_stride, start: int, end: int) -> int:
+        """Points ``[start, end)``; ``inputs``/``outputs``: ctypes arrays of addresses (0 = NULL)."""
+        sz_arg, sz_res, sz_iw, sz_w = self.work
+        arg, res = (ctypes.c_void_p * max(sz_arg, 1))(), (ctypes.c_void_p * max(sz_res, 1))()
+        iw, w = (_INT * max(sz_iw, 1))(), (ctypes.c_double * max(sz_w, 1))()
+        return self._loop(self._function, self.n_in, inputs, in_stride, self.n_out, outputs, out_stride,
+                          arg, res, iw, w, start, end)
+
+
+class MappedPoints(ca.Callback):
+    """``fn`` over M points as a CasADi function of nonzero columns (see the module text).
+
+    Input j: a column of ``M · nnz_in(j)`` values, or of ``nnz_in(j)`` where ``shared[j]`` (the
+    same for every point); output j: a column of ``M · nnz_out(j)``. Keep a reference to it as
+    long as any CasADi function that calls it lives (CasADi does not own a Python callback).
+    """
+
+    def __init__(self, loop: PointLoop, M: int, shared: tuple[bool, ...], threads: int):
+        ca.Callback.__init__(self)
+        self.loop, self.M, self.threads = loop, int(M), int(threads)
+        self.shared = tuple(bool(s) for s in shared) + (False,) * (loop.n_in - len(shared))
+        self._in_stride = (_INT * loop.n_in)(*[0 if s else n for s, n in zip(self.shared, loop.nnz_in)])
+        self._out_stride = (_INT * loop.n_out)(*loop.nnz_out)
+        self._chunks = chunks(self.M, self.threads)
+        self.construct(f"{loop.name}_points{self.M}", {})
+
+    def get_n_in(self):
+        return self.loop.n_in
+
+    def get_n_out(self):
+        return self.loop.n_out
+
+    def get_sparsity_in(self, j):
+        return ca.Sparsity.dense(self.loop.nnz_in[j] * (1 if self.shared[j] else self.M), 1)
+
+    def get_sparsity_out(self, j):
+        return ca.Sparsity.dense(self.loop.nnz_out[j] * self.M, 1)
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        inputs = (ctypes.c_void_p * self.loop.n_in)(*[_address(a) for a in arg])
+        outputs = (ctypes.c_void_p * self.loop.n_out)(*[_address(r) for r in res])
+        run = self.loop.run
+        if len(self._chunks) == 1:
+            return run(inputs, self._in_stride, outputs, self._out_stride, 0, self.M)
+        pool = _pool(self.threads)
+        futures = [pool.submit(run, inputs, self._in_stride, outputs, self._out_stride, a, b)
+                   for a, b in self._chunks]
+        return int(any(f.result() for f in futures))
+
+
+def _address(buffer) -> int | None:
+    """The address of a CasADi buffer (a memoryview), None (NULL) for an absent or empty one."""
+    if buffer is None or len(buffer) == 0:
+        return None
+    return np.frombuffer(buffer, dtype=np.uint8).ctypes.data

@@ -1,0 +1,121 @@
+"""The compiled per-point loop on a thread pool (model/point_loops.py).
+
+Independent truth: CasADi's own ``map`` of the same compiled function (and of the VM function),
+whose nonzeros the loop must reproduce bit for bit, for every thread count and chunking.
+"""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import nlpplan
+from nlpplan.model import codegen, point_loops
+from nlpplan.planning.solvers import path_nlp
+
+from conftest import PROBLEMS
+
+needs_compiler = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+
+
+@pytest.fixture(scope="module")
+def blocks(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path_factory.mktemp("loop_code_cache")))
+        comp = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml").compiled()
+        yield comp, path_nlp.point_blocks(comp)
+
+
+@pytest.mark.parametrize("M, threads", [(1, 1), (5, 2), (64, 2), (127, 2), (1000, 2), (1000, 3), (3001, 8)])
+def test_chunks_cover_every_point_once_in_order(M, threads):
+    pieces = point_loops.chunks(M, threads)
+    assert pieces[0][0] == 0 and pieces[-1][1] == M
+    assert all(a < b for a, b in pieces)
+    assert all(b == c for (_, b), (c, _) in zip(pieces[:-1], pieces[1:]))
+    if threads == 1 or M < 2 * point_loops.MIN_CHUNK_POINTS:
+        assert pieces == [(0, M)]
+    else:
+        assert len(pieces) == min(threads * point_loops.CHUNKS_PER_THREAD, M // point_loops.MIN_CHUNK_POINTS)
+        assert min(b - a for a, b in pieces) >= point_loops.MIN_CHUNK_POINTS - 1
+
+
+def _inputs(fn, M, shared, rng):
+    """Random inputs of ``fn`` for M points: (columns for the loop, matrices for CasADi's map)."""
+    columns, matrices = [], []
+    for j in range(fn.n_in()):
+        rows = fn.nnz_in(j)
+        if shared[j]:
+            value = rng.uniform(-2, 2, rows)
+            columns.append(ca.DM(value))
+            matrices.append(ca.DM(np.tile(value[:, None], (1, M))))
+        else:
+            value = rng.uniform(-2, 2, (rows, M))
+            columns.append(ca.DM(value.T.ravel()))
+            matrices.append(ca.DM(value))
+    return columns, matrices
+
+
+@needs_compiler
+@pytest.mark.parametrize("name", ["pt_f", "pt_g", "pt_grad_f", "pt_jac_g", "pt_hess"])
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_the_loop_equals_casadis_map_bit_for_bit(blocks, name, threads):
+    comp, b = blocks
+    assert b.compiled and name in b.libraries
+    fn = b.functions[name]
+    M = 1000 + 7  # chunks of unequal length
+    shared = (False, False, True) if name == "pt_hess" else ()
+    columns, matrices = _inputs(fn, M, shared + (False,) * (fn.n_in() - len(shared)), np.random.default_rng(3))
+    loop = point_loops.MappedPoints(point_loops.PointLoop(fn, b.libraries[name]), M, shared, threads)
+    ours = loop.call(columns)
+    theirs = fn.map(M, "serial").call(matrices)
+    vm = path_nlp._symbolic_blocks(comp.point_nlp)[name].map(M, "serial").call(matrices)
+    for j, (a, c, v) in enumerate(zip(ours, theirs, vm)):
+        expected = np.array(c.nonzeros())
+        assert np.array_equal(np.array(a.nonzeros()), expected), (name, j)
+        np.testing.assert_allclose(expected, np.array(v.nonzeros()), rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+@needs_compiler
+def test_an_output_nobody_asks_for_is_not_written_and_the_rest_is_right(blocks):
+    """CasADi passes NULL for an output no expression uses; the loop must skip it, not crash."""
+    _, b = blocks
+    fn = b.functions["pt_grad_f"]
+    M = 300
+    loop = point_loops.MappedPoints(point_loops.PointLoop(fn, b.libraries["pt_grad_f"]), M, (), 2)
+    q, p = ca.MX.sym("q", 6 * M), ca.MX.sym("p", fn.nnz_in(1) * M)
+    only_grad = ca.Function("only_grad", [q, p], [loop(q, p)[1]])
+    columns, matrices = _inputs(fn, M, (False, False), np.random.default_rng(5))
+    expected = np.array(fn.map(M, "serial").call(matrices)[1].nonzeros())
+    assert np.array_equal(np.array(only_grad(*columns).nonzeros()), expected)
+
+
+@needs_compiler
+def test_the_assembled_nlp_uses_the_loop_and_equals_the_map_assembly(blocks, monkeypatch):
+    """The same whole-path functions through the loop and through CasADi's map of the compiled
+    blocks (the library's functions without their library: the map path): equal bit for bit."""
+    comp, b = blocks
+    M = 200
+    A = path_nlp.linear_rows(M, np.ones((M - 1, 6), dtype=bool))
+    looped = path_nlp.assemble(b, M, A, objective_scale=1e3, threads=2)
+    assert any(isinstance(v, point_loops.MappedPoints) for v in b.loops.values())
+    mapped = path_nlp.assemble(path_nlp.PointBlocks(b.functions, b.n_g, b.n_p, True, b.key), M, A,
+                               objective_scale=1e3, threads=2)
+    rng = np.random.default_rng(11)
+    x = rng.uniform(-1, 1, 6 * M)
+    p = np.tile(comp.parameters[0], M)
+    lam_g = rng.uniform(-1, 1, b.n_g * M + A.size1())
+    for name in ("grad_f", "jac_g", "hess_lag"):
+        args = [x, p] + ([2.0, lam_g] if name == "hess_lag" else [])
+        for a, c in zip(looped[1][name].call(args), mapped[1][name].call(args)):
+            assert np.array_equal(np.array(a.nonzeros()), np.array(c.nonzeros())), name
+    f = [ca.Function("f", [looped[0]["x"], looped[0]["p"]], [looped[0]["f"], looped[0]["g"]]),
+         ca.Function("f", [mapped[0]["x"], mapped[0]["p"]], [mapped[0]["f"], mapped[0]["g"]])]
+    (fa, ga), (fc, gc) = (fn(x, p) for fn in f)
+    assert float(fa) == float(fc) and np.array_equal(np.array(ga), np.array(gc))
+
+
+def test_the_loop_is_part_of_the_cache_key(blocks, monkeypatch):
+    comp, _ = blocks
+    before, _ = path_nlp._library(comp, "exact")
+    monkeypatch.setattr(point_loops, "LOOP_C", point_loops.LOOP_C + "\n/* changed */\n")
+    after, _ = path_nlp._library(comp, "exact")
+    assert before != after
