@@ -909,7 +909,9 @@ def threads_section_text(extra, info) -> list[str]:
     L.append(f"M = {M} (`{PATH_FILES.get(M, f'{M} points')}`), warm code cache, method option `threads` = 1 or 2 "
              f"(the process may use {info.get('cpus_allowed', '?')} CPUs). *IPOPT callbacks* = the sum of IPOPT's "
              f"`t_wall_nlp_*` timers (f, g, ∇f, Jacobian, Hessian of the Lagrangian) over the solve's IPOPT runs, "
-             f"file defaults; *DP 1° ladder build* = `sol.timings[\"build\"]` of `solve(p, \"dp\", gamma_step_deg=1)`.")
+             f"file defaults; *DP 1° ladder build* = `sol.timings[\"build\"]` of `solve(p, \"dp\", gamma_step_deg=1)`. "
+             f"The processes alternate between the thread counts (1, 2, 1, 2, ...), so a slow spell of the host "
+             f"falls on both alike.")
     L.append("")
     L.append("| measure | threads | time (s) | compile (s) | build (s) | solve (s) | end to end (s) | objective (µm) | peak mem (MB) | load avg at start | runs |")
     L.append("|---|---|---|---|---|---|---|---|---|---|---|")

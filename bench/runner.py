@@ -315,26 +315,33 @@ def fill_cache(M: int, cache: str, log, limits) -> None:
 
 
 def threads_section(args, limits, log, cache: str) -> list[dict]:
-    """1 vs 2 threads: IPOPT's callback time (file defaults) and the DP 1° ladder build, warm cache."""
+    """1 vs 2 threads: IPOPT's callback time (file defaults) and the DP 1° ladder build, warm cache.
+
+    The processes alternate (1, 2, 1, 2, ...): on a shared host a slow spell then falls on both
+    thread counts alike instead of on whichever ran during it.
+    """
     M = args.threads_m
     rows = []
     for measure, cfg in (("IPOPT callbacks", {"kind": "path", "M": M, "method": "ipopt_default"}),
                          ("DP 1° ladder build", {"kind": "path", "M": M, "method": "dp", "step": 1.0})):
+        configs = {threads: dict(cfg, threads=threads) for threads in (1, 2)}
+        runs = {1: [], 2: []}
         repeats = args.repeats
-        for threads in (1, 2):
-            c = dict(cfg, threads=threads)
-            runs = _repeat(c, 1, log, f"threads M={M} {measure} threads={threads}",
-                           env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
-            first = runs[0]
-            if threads == 1 and first.get("process_wall_s", 0) > args.threads_slow_s and "e2e_s" in first:
-                repeats = 1  # too slow for 3 processes per thread count within the run's budget
-                log(f"threads M={M} {measure}: {first['process_wall_s']:.0f} s per run > {args.threads_slow_s:.0f} s, "
-                    "so one process per thread count")
-            if repeats > 1 and "e2e_s" in first:
-                runs += _repeat(c, repeats - 1, log, f"threads M={M} {measure} threads={threads} (more)",
-                                env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
+        for i in range(repeats):
+            for threads, c in configs.items():
+                if i >= repeats or (runs[threads] and ("error" in runs[threads][-1] or "e2e_s" not in runs[threads][-1])):
+                    continue
+                runs[threads] += _repeat(c, 1, log, f"threads M={M} {measure} threads={threads} ({i + 1}/{repeats})",
+                                         env_extra={"NLPPLAN_CACHE_DIR": cache}, **limits)
+                first = runs[threads][0]
+                if (i == 0 and threads == 1 and first.get("process_wall_s", 0) > args.threads_slow_s
+                        and "e2e_s" in first):
+                    repeats = 1  # too slow for 3 processes per thread count within the run's budget
+                    log(f"threads M={M} {measure}: {first['process_wall_s']:.0f} s per run > "
+                        f"{args.threads_slow_s:.0f} s, so one process per thread count")
+        for threads, c in configs.items():
             row = aggregate_path(dict(c, label="IPOPT" if measure.startswith("IPOPT") else "DP",
-                                      options=f"threads={threads}", config=f"{cfg['method']}_threads"), runs)
+                                      options=f"threads={threads}", config=f"{cfg['method']}_threads"), runs[threads])
             row.update({"section": "threads", "measure": measure, "threads": threads})
             if "error" not in row and "unavailable" not in row:
                 row["value_s"] = row["ipopt_callbacks_s"] if measure.startswith("IPOPT") else row["build_s"]

@@ -119,3 +119,71 @@ def test_the_loop_is_part_of_the_cache_key(blocks, monkeypatch):
     monkeypatch.setattr(point_loops, "LOOP_C", point_loops.LOOP_C + "\n/* changed */\n")
     after, _ = path_nlp._library(comp, "exact")
     assert before != after
+
+
+def _evaluate_in_child(queue, fn, library, columns, M):
+    loop = point_loops.MappedPoints(point_loops.PointLoop(fn, library), M, (), 2)
+    queue.put([np.array(out.nonzeros()) for out in loop.call(columns)])
+
+
+@needs_compiler
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork on this platform")
+def test_a_forked_child_evaluates_on_a_pool_of_its_own(blocks):
+    """The parent's pool threads do not exist in a forked child (a multiprocessing worker):
+    the child's evaluation must still run, and give the parent's numbers."""
+    import multiprocessing
+
+    _, b = blocks
+    fn, M = b.functions["pt_g"], 500
+    columns, _ = _inputs(fn, M, (False, False), np.random.default_rng(8))
+    parent = point_loops.MappedPoints(point_loops.PointLoop(fn, b.libraries["pt_g"]), M, (), 2)
+    expected = [np.array(out.nonzeros()) for out in parent.call(columns)]  # the pool now exists
+    assert point_loops._pools
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_evaluate_in_child, args=(queue, fn, b.libraries["pt_g"], columns, M))
+    child.start()
+    try:
+        got = queue.get(timeout=60)
+    finally:
+        child.join(10)
+        if child.is_alive():
+            child.kill()
+    assert all(np.array_equal(a, c) for a, c in zip(got, expected))
+
+
+@needs_compiler
+def test_an_interrupted_wait_returns_only_after_every_running_chunk_has_ended(blocks, monkeypatch):
+    """Ctrl-C while the pool works: CasADi frees the buffers once the call unwinds, so no chunk
+    may still be writing by then (and the rest are never started)."""
+    import concurrent.futures
+    import threading
+    import time
+
+    _, b = blocks
+    fn, M = b.functions["pt_g"], 2000
+    loop = point_loops.PointLoop(fn, b.libraries["pt_g"])
+    running, ended = [], []
+    real_run = loop.run
+
+    def slow_run(*args):
+        running.append(threading.get_ident())
+        time.sleep(0.05)
+        out = real_run(*args)
+        ended.append(threading.get_ident())
+        return out
+
+    monkeypatch.setattr(loop, "run", slow_run)
+    mapped = point_loops.MappedPoints(loop, M, (), 2)
+    real_result = concurrent.futures.Future.result
+
+    def interrupted(self, timeout=None):
+        monkeypatch.setattr(concurrent.futures.Future, "result", real_result)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
+    columns, _ = _inputs(fn, M, (False, False), np.random.default_rng(2))
+    with pytest.raises(Exception):
+        mapped.call(columns)
+    assert running and len(ended) == len(running)
+    assert len(running) < len(point_loops.chunks(M, 2))  # the queued chunks were cancelled

@@ -24,8 +24,9 @@ one call of the same compiled function into its own place (``tests/test_point_lo
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import casadi as ca
@@ -69,6 +70,18 @@ def _pool(threads: int) -> ThreadPoolExecutor:
         if threads not in _pools:
             _pools[threads] = ThreadPoolExecutor(threads, thread_name_prefix="nlpplan-points")
         return _pools[threads]
+
+
+def _forget_pools_in_a_forked_child() -> None:
+    """A forked child has none of its parent's pool threads: a pool it inherited would never run
+    a task (the solve would hang). It starts its own on first use."""
+    global _pools_lock
+    _pools.clear()
+    _pools_lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pools_in_a_forked_child)
 
 
 def chunks(M: int, threads: int) -> list[tuple[int, int]]:
@@ -151,7 +164,13 @@ class MappedPoints(ca.Callback):
         pool = _pool(self.threads)
         futures = [pool.submit(run, inputs, self._in_stride, outputs, self._out_stride, a, b)
                    for a, b in self._chunks]
-        return int(any(f.result() for f in futures))
+        try:
+            return int(any([f.result() for f in futures]))
+        except BaseException:  # e.g. Ctrl-C: no chunk may still write once CasADi frees the buffers
+            for f in futures:
+                f.cancel()
+            wait(futures)
+            raise
 
 
 def _address(buffer) -> int | None:

@@ -252,6 +252,19 @@ def _block_diagonal(block: ca.Sparsity, M: int, n_rows: int, n_cols: int) -> ca.
     return ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
 
 
+def _stacked(top: ca.Sparsity, top_nonzeros: ca.MX, bottom: ca.DM) -> ca.MX:
+    """``vertcat(MX(top, top_nonzeros), bottom)`` as one gather of the nonzeros. (CasADi stacks
+    sparse matrices by transposing them; at 10,000 points that was ~7 ms of every constraint
+    Jacobian, serial, beside ~25 ms of threaded blocks.)"""
+    n_top = top.nnz()
+    order = ca.vertcat(ca.DM(top, np.arange(1, n_top + 1, dtype=float)),  # 1-based: no value is 0
+                       ca.DM(bottom.sparsity(), np.arange(n_top + 1, n_top + bottom.nnz() + 1, dtype=float)))
+    gather = np.array(order.nonzeros()).astype(np.int64) - 1
+    assert order.nnz() == n_top + bottom.nnz()
+    values = ca.vertcat(top_nonzeros, ca.MX(ca.DM(bottom.nonzeros())))
+    return ca.MX(order.sparsity(), values[gather.tolist()])
+
+
 def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, time_weight: float = 0.0,
              n_times: int = 0, hessian: str = "exact", threads: int | None = None):
     """``(nlp dict, nlpsol derivative options)`` of the whole path from the per-point blocks."""
@@ -282,11 +295,12 @@ def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, t
     grad_f = ca.Function("nlp_grad_f", [x, p], [objective(f_points), grad_x], ["x", "p"], ["f", "grad_f_x"])
 
     G2, J = _point_map(blocks, "pt_jac_g", M, threads)(q, p)
-    jac_block = fn["pt_jac_g"].sparsity_out(1)
-    J_full = ca.MX(_block_diagonal(jac_block, M, n_g * M, nx), J)
+    block_diagonal = _block_diagonal(fn["pt_jac_g"].sparsity_out(1), M, n_g * M, nx)
     if A.size1():
-        J_full = ca.vertcat(J_full, A_mx)
+        J_full = _stacked(block_diagonal, J, A)
         G2 = ca.vertcat(G2, ca.mtimes(A_mx, x))
+    else:
+        J_full = ca.MX(block_diagonal, J)
     jac_g = ca.Function("nlp_jac_g", [x, p], [G2, J_full], ["x", "p"], ["g", "jac_g_x"])
     options = {"grad_f": grad_f, "jac_g": jac_g}
     if hessian == "exact":
