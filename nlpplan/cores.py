@@ -56,3 +56,32 @@ def honours_threads(method):
         with threads_used(kwargs.get("threads")):
             return method(*args, **kwargs)
     return wrapper
+
+
+@functools.cache
+def serial_casadi_blas() -> int | None:
+    """Make the OpenBLAS that CasADi ships (IPOPT's MUMPS calls it) use one thread; returns the
+    count it had, or None where CasADi links another BLAS (nothing is changed then).
+
+    Why: OpenBLAS starts a thread per core, and its idle threads spin (``sched_yield``) for a
+    while after each call, on the cores nlpplan's per-point blocks then run on. The KKT systems
+    of nlpplan's NLPs are banded (each point couples only to its neighbours), so MUMPS's dense
+    fronts are small and gain nothing from a second BLAS thread. Measured on the seed
+    10,000-point path (2-core VM, 4 interleaved rounds, one process): the IPOPT run took
+    2.49–2.66 s with 2 threads for the blocks and 1 BLAS thread, 2.60–2.89 s with the default
+    BLAS threads; its Hessian callbacks 0.58–0.64 s against 0.66–0.72 s. Once per process.
+    """
+    import ctypes
+    from pathlib import Path
+
+    import casadi
+
+    for library in sorted(Path(casadi.__file__).parent.glob("libcasadi-tp-openblas*")):
+        try:
+            blas = ctypes.CDLL(str(library))
+            before = int(blas.openblas_get_num_threads())
+            blas.openblas_set_num_threads(1)
+            return before
+        except (OSError, AttributeError):
+            continue
+    return None

@@ -25,17 +25,21 @@ def blocks(tmp_path_factory):
         yield comp, path_nlp.point_blocks(comp)
 
 
-@pytest.mark.parametrize("M, threads", [(1, 1), (5, 2), (64, 2), (127, 2), (1000, 2), (1000, 3), (3001, 8)])
-def test_chunks_cover_every_point_once_in_order(M, threads):
-    pieces = point_loops.chunks(M, threads)
-    assert pieces[0][0] == 0 and pieces[-1][1] == M
+@pytest.mark.parametrize("start, M, threads, seconds_per_point",
+                         [(0, 1, 1, 1e-3), (0, 5, 2, 1e-5), (0, 5, 2, 1.0), (32, 1000, 2, 1e-7), (32, 1000, 2, 2e-6),
+                          (0, 1007, 2, 2e-5), (0, 1000, 3, 2e-5), (7, 3001, 8, 1e-4)])
+def test_chunks_cover_every_point_once_in_order(start, M, threads, seconds_per_point):
+    pieces = point_loops.chunks(start, M, threads, seconds_per_point)
+    assert pieces[0][0] == start and pieces[-1][1] == M
     assert all(a < b for a, b in pieces)
     assert all(b == c for (_, b), (c, _) in zip(pieces[:-1], pieces[1:]))
-    if threads == 1 or M < 2 * point_loops.MIN_CHUNK_POINTS:
-        assert pieces == [(0, M)]
+    work = (M - start) * seconds_per_point
+    if threads == 1 or work < 2 * point_loops.MIN_CHUNK_SECONDS:
+        assert pieces == [(start, M)]
     else:
-        assert len(pieces) == min(threads * point_loops.CHUNKS_PER_THREAD, M // point_loops.MIN_CHUNK_POINTS)
-        assert min(b - a for a, b in pieces) >= point_loops.MIN_CHUNK_POINTS - 1
+        assert len(pieces) == min(threads * point_loops.CHUNKS_PER_THREAD,
+                                  int(work / point_loops.MIN_CHUNK_SECONDS), M - start)
+        assert max(b - a for a, b in pieces) - min(b - a for a, b in pieces) <= 1
 
 
 def _inputs(fn, M, shared, rng):
@@ -174,11 +178,15 @@ def test_an_interrupted_wait_returns_only_after_every_running_chunk_has_ended(bl
         return out
 
     monkeypatch.setattr(loop, "run", slow_run)
+    loop.seconds_per_point = 1e-3  # known: no timed first points on this thread
     mapped = point_loops.MappedPoints(loop, M, (), 2)
     real_result = concurrent.futures.Future.result
 
     def interrupted(self, timeout=None):
         monkeypatch.setattr(concurrent.futures.Future, "result", real_result)
+        deadline = time.monotonic() + 10
+        while not running and time.monotonic() < deadline:  # Ctrl-C while a chunk is running
+            time.sleep(0.001)
         raise KeyboardInterrupt
 
     monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
@@ -186,4 +194,17 @@ def test_an_interrupted_wait_returns_only_after_every_running_chunk_has_ended(bl
     with pytest.raises(Exception):
         mapped.call(columns)
     assert running and len(ended) == len(running)
-    assert len(running) < len(point_loops.chunks(M, 2))  # the queued chunks were cancelled
+    assert len(running) < len(point_loops.chunks(0, M, 2, 1e-3))  # the queued chunks were cancelled
+
+
+def test_ipopt_leaves_casadis_blas_to_one_thread():
+    """MUMPS's BLAS threads would spin on the cores the blocks run on (nlpplan.cores)."""
+    import ctypes
+    from pathlib import Path
+
+    libraries = sorted(Path(ca.__file__).parent.glob("libcasadi-tp-openblas*"))
+    if not libraries:
+        pytest.skip("this CasADi links another BLAS")
+    p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    nlpplan.solve(p, "ipopt", knot_every=4, gamma_step_deg=5.0)
+    assert ctypes.CDLL(str(libraries[0])).openblas_get_num_threads() == 1

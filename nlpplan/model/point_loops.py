@@ -15,7 +15,8 @@ is that loop as a CasADi function (a ``Callback`` on CasADi's own buffers, nothi
 whose inputs and outputs are the *nonzeros* of ``fn.map(M)``'s, in the same order. With
 ``threads`` > 1 it splits the points into :func:`chunks` and runs them on a pool that lives as
 long as the process (``ctypes`` releases the GIL during each C call), so a core that is slowed
-by the host does not hold the other one up: the chunks balance.
+by the host does not hold the other one up: the chunks balance. How many chunks depends on the
+function's cost per point, timed on the first few points of its first call.
 
 The numbers are those of ``fn.map(M)`` bit for bit, whatever the thread count: every point is
 one call of the same compiled function into its own place (``tests/test_point_loops.py``).
@@ -26,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import os
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
@@ -55,10 +57,13 @@ CASADI_SYMBOL_EXPORT int nlpplan_point_loop(nlpplan_point_fn f,
 }
 """
 
-#: Chunks per thread (a slowed core hands its remaining chunks to the other) and the fewest
-#: points in a chunk (below that, the pool's dispatch, ~20 µs a chunk, is not worth it).
+#: Chunks per thread (a slowed core hands its remaining chunks to the other), and the least work
+#: in a chunk: the pool's dispatch costs ~20-50 µs a chunk, so a function of 0.1 µs a point (the
+#: objective alone) gets 2 chunks at 10,000 points and the Hessian block (~20 µs) gets 16.
 CHUNKS_PER_THREAD = 8
-MIN_CHUNK_POINTS = 64
+MIN_CHUNK_SECONDS = 0.5e-3
+#: The points of the first call that run on the calling thread, timed: the function's cost per point.
+TIMED_POINTS = 32
 
 _INT = ctypes.c_longlong
 _pools: dict[int, ThreadPoolExecutor] = {}
@@ -84,13 +89,14 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pools_in_a_forked_child)
 
 
-def chunks(M: int, threads: int) -> list[tuple[int, int]]:
-    """``[(start, end), ...]`` covering ``range(M)`` in order: one piece for 1 thread or few
-    points, else up to ``threads · CHUNKS_PER_THREAD`` of at least ``MIN_CHUNK_POINTS``."""
-    n = 1 if threads <= 1 else min(threads * CHUNKS_PER_THREAD, M // MIN_CHUNK_POINTS)
+def chunks(start: int, end: int, threads: int, seconds_per_point: float) -> list[tuple[int, int]]:
+    """``[(a, b), ...]`` covering ``range(start, end)`` in order: one piece for 1 thread or little
+    work, else up to ``threads · CHUNKS_PER_THREAD`` of at least ``MIN_CHUNK_SECONDS`` each."""
+    M = end - start
+    n = 1 if threads <= 1 else min(threads * CHUNKS_PER_THREAD, int(M * seconds_per_point / MIN_CHUNK_SECONDS), M)
     if n <= 1:
-        return [(0, M)]
-    edges = np.linspace(0, M, n + 1).round().astype(int)
+        return [(start, end)]
+    edges = np.linspace(start, end, n + 1).round().astype(int)
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
@@ -113,6 +119,7 @@ class PointLoop:
         self.nnz_in = [fn.nnz_in(j) for j in range(self.n_in)]
         self.nnz_out = [fn.nnz_out(j) for j in range(self.n_out)]
         self.work = (fn.sz_arg(), fn.sz_res(), fn.sz_iw(), fn.sz_w())
+        self.seconds_per_point: float | None = None  # measured on the first call (MappedPoints)
 
     def run(self, inputs, in_stride, outputs, out_stride, start: int, end: int) -> int:
         """Points ``[start, end)``; ``inputs``/``outputs``: ctypes arrays of addresses (0 = NULL)."""
@@ -137,7 +144,7 @@ class MappedPoints(ca.Callback):
         self.shared = tuple(bool(s) for s in shared) + (False,) * (loop.n_in - len(shared))
         self._in_stride = (_INT * loop.n_in)(*[0 if s else n for s, n in zip(self.shared, loop.nnz_in)])
         self._out_stride = (_INT * loop.n_out)(*loop.nnz_out)
-        self._chunks = chunks(self.M, self.threads)
+        self._chunks = None  # once the function's cost per point is known
         self.construct(f"{loop.name}_points{self.M}", {})
 
     def get_n_in(self):
@@ -159,11 +166,27 @@ class MappedPoints(ca.Callback):
         inputs = (ctypes.c_void_p * self.loop.n_in)(*[_address(a) for a in arg])
         outputs = (ctypes.c_void_p * self.loop.n_out)(*[_address(r) for r in res])
         run = self.loop.run
-        if len(self._chunks) == 1:
+        if self.threads <= 1:
             return run(inputs, self._in_stride, outputs, self._out_stride, 0, self.M)
+        pieces = self._chunks
+        if pieces is None:
+            start = 0
+            if self.loop.seconds_per_point is None:  # time the first points here, caches warm
+                start = min(self.M, TIMED_POINTS)
+                for _ in range(2):  # the same points into the same places: the second run is timed
+                    t0 = time.perf_counter()
+                    if run(inputs, self._in_stride, outputs, self._out_stride, 0, start):
+                        return 1
+                self.loop.seconds_per_point = (time.perf_counter() - t0) / max(start, 1)
+            pieces = chunks(start, self.M, self.threads, self.loop.seconds_per_point)
+            if start == 0:
+                self._chunks = pieces
+            if start == self.M:
+                return 0
+        if len(pieces) == 1:
+            return run(inputs, self._in_stride, outputs, self._out_stride, *pieces[0])
         pool = _pool(self.threads)
-        futures = [pool.submit(run, inputs, self._in_stride, outputs, self._out_stride, a, b)
-                   for a, b in self._chunks]
+        futures = [pool.submit(run, inputs, self._in_stride, outputs, self._out_stride, a, b) for a, b in pieces]
         try:
             return int(any([f.result() for f in futures]))
         except BaseException:  # e.g. Ctrl-C: no chunk may still write once CasADi frees the buffers

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
+from ..cores import serial_casadi_blas
 from ..errors import InfeasibleError, ModelError
 from ..model.frames import rotation_about
 from .problem import _PARAM_LAYOUT
@@ -245,6 +246,7 @@ def joint_nlp(problem, spec: PlacementSpec, start_offset, start_solution, *, max
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.print_level": 0, "ipopt.max_iter": int(max_iter),
             "ipopt.tol": tol, "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.mu_init": 1e-6}
+    serial_casadi_blas()
     solver = ca.nlpsol("placement_nlp", "ipopt", nlp, opts)
     limits = problem.robot.joint_limits
     lo, hi = spec.bounds()

@@ -25,7 +25,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from ...cores import honours_threads
+from ...cores import honours_threads, serial_casadi_blas
 from ...errors import InfeasibleError, ModelError
 from ...model.ik import closed_form_branches, flange_targets, has_closed_form, nearest_solutions, nearest_twin
 from ..ladder import angle_grid, ik_nodes, transition_bounds
@@ -83,6 +83,7 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     nlp, derivatives = assemble(blocks, M, A, objective_scale=objective_scale,
                                 time_weight=0.0 if timed is None else timed[1],
                                 n_times=0 if timed is None else M - 1, hessian=hessian, threads=threads)
+    serial_casadi_blas()
     solver = ca.nlpsol("posture_nlp", "ipopt", nlp, {**opts, **derivatives})
     limits = problem.robot.joint_limits
     lbx = np.tile(limits[:, 0], M)
