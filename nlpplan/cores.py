@@ -69,19 +69,40 @@ def serial_casadi_blas() -> int | None:
     fronts are small and gain nothing from a second BLAS thread. Measured on the seed
     10,000-point path (2-core VM, 4 interleaved rounds, one process): the IPOPT run took
     2.49–2.66 s with 2 threads for the blocks and 1 BLAS thread, 2.60–2.89 s with the default
-    BLAS threads; its Hessian callbacks 0.58–0.64 s against 0.66–0.72 s. Once per process.
+    BLAS threads; its Hessian callbacks 0.58–0.64 s against 0.66–0.72 s. Once per process, for
+    the whole process: IPOPT's linear algebra is serial whatever a method's ``threads`` says.
+
+    The copy changed is the one IPOPT's plugin has loaded (the process's memory map names it):
+    the wheel holds the library under several file names, and opening another name would load
+    a second copy that IPOPT never calls.
     """
     import ctypes
-    from pathlib import Path
 
     import casadi
 
-    for library in sorted(Path(casadi.__file__).parent.glob("libcasadi-tp-openblas*")):
+    loaded = _casadi_openblas_loaded()
+    if not loaded:  # IPOPT's plugin not loaded yet (loading it twice would warn): load it now
         try:
-            blas = ctypes.CDLL(str(library))
+            casadi.load_nlpsol("ipopt")
+        except RuntimeError:
+            return None
+        loaded = _casadi_openblas_loaded()
+    before = None
+    for library in loaded:
+        try:
+            blas = ctypes.CDLL(library)
             before = int(blas.openblas_get_num_threads())
             blas.openblas_set_num_threads(1)
-            return before
         except (OSError, AttributeError):
             continue
-    return None
+    return before
+
+
+def _casadi_openblas_loaded() -> list[str]:
+    """Paths of the CasADi OpenBLAS copies mapped into this process (Linux; else none)."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split(maxsplit=5)[-1].strip() for line in maps if "libcasadi-tp-openblas" in line}
+    except OSError:
+        return []
+    return sorted(p for p in paths if p.startswith("/"))

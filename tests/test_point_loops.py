@@ -68,14 +68,22 @@ def test_the_loop_equals_casadis_map_bit_for_bit(blocks, name, threads):
     M = 1000 + 7  # chunks of unequal length
     shared = (False, False, True) if name == "pt_hess" else ()
     columns, matrices = _inputs(fn, M, shared + (False,) * (fn.n_in() - len(shared)), np.random.default_rng(3))
-    loop = point_loops.MappedPoints(point_loops.PointLoop(fn, b.libraries[name]), M, shared, threads)
-    ours = loop.call(columns)
+    timed = point_loops.PointLoop(fn, b.libraries[name])  # its first call times 32 points
+    forced = point_loops.PointLoop(fn, b.libraries[name])
+    forced.seconds_per_point = 1e-3  # every block through the pool, in the most chunks
     theirs = fn.map(M, "serial").call(matrices)
     vm = path_nlp._symbolic_blocks(comp.point_nlp)[name].map(M, "serial").call(matrices)
-    for j, (a, c, v) in enumerate(zip(ours, theirs, vm)):
-        expected = np.array(c.nonzeros())
-        assert np.array_equal(np.array(a.nonzeros()), expected), (name, j)
-        np.testing.assert_allclose(expected, np.array(v.nonzeros()), rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    for loop in (timed, forced):
+        mapped = point_loops.MappedPoints(loop, M, shared, threads)
+        for call in ("first", "second"):  # the second reuses the chunks of the first
+            ours = mapped.call(columns)
+            for j, (a, c, v) in enumerate(zip(ours, theirs, vm)):
+                expected = np.array(c.nonzeros())
+                assert np.array_equal(np.array(a.nonzeros()), expected), (name, j, call)
+                np.testing.assert_allclose(expected, np.array(v.nonzeros()), rtol=1e-12,
+                                           atol=1e-12 * np.abs(expected).max())
+    if threads > 1:
+        assert len(mapped._chunks) == min(threads * point_loops.CHUNKS_PER_THREAD, M)
 
 
 @needs_compiler
@@ -126,8 +134,11 @@ def test_the_loop_is_part_of_the_cache_key(blocks, monkeypatch):
 
 
 def _evaluate_in_child(queue, fn, library, columns, M):
-    loop = point_loops.MappedPoints(point_loops.PointLoop(fn, library), M, (), 2)
-    queue.put([np.array(out.nonzeros()) for out in loop.call(columns)])
+    had_pools = bool(point_loops._pools)
+    loop = point_loops.PointLoop(fn, library)
+    loop.seconds_per_point = 1e-3  # through the pool
+    values = [np.array(out.nonzeros()) for out in point_loops.MappedPoints(loop, M, (), 2).call(columns)]
+    queue.put((had_pools, bool(point_loops._pools), values))
 
 
 @needs_compiler
@@ -140,7 +151,9 @@ def test_a_forked_child_evaluates_on_a_pool_of_its_own(blocks):
     _, b = blocks
     fn, M = b.functions["pt_g"], 500
     columns, _ = _inputs(fn, M, (False, False), np.random.default_rng(8))
-    parent = point_loops.MappedPoints(point_loops.PointLoop(fn, b.libraries["pt_g"]), M, (), 2)
+    loop = point_loops.PointLoop(fn, b.libraries["pt_g"])
+    loop.seconds_per_point = 1e-3  # through the pool
+    parent = point_loops.MappedPoints(loop, M, (), 2)
     expected = [np.array(out.nonzeros()) for out in parent.call(columns)]  # the pool now exists
     assert point_loops._pools
     context = multiprocessing.get_context("fork")
@@ -148,11 +161,12 @@ def test_a_forked_child_evaluates_on_a_pool_of_its_own(blocks):
     child = context.Process(target=_evaluate_in_child, args=(queue, fn, b.libraries["pt_g"], columns, M))
     child.start()
     try:
-        got = queue.get(timeout=60)
+        had_pools, has_pools, got = queue.get(timeout=60)
     finally:
         child.join(10)
         if child.is_alive():
             child.kill()
+    assert not had_pools and has_pools  # the inherited pool was forgotten, a new one started
     assert all(np.array_equal(a, c) for a, c in zip(got, expected))
 
 
@@ -198,13 +212,81 @@ def test_an_interrupted_wait_returns_only_after_every_running_chunk_has_ended(bl
 
 
 def test_ipopt_leaves_casadis_blas_to_one_thread():
-    """MUMPS's BLAS threads would spin on the cores the blocks run on (nlpplan.cores)."""
+    """MUMPS's BLAS threads would spin on the cores the blocks run on (nlpplan.cores): the copy
+    IPOPT calls is set to one thread, and no second copy is loaded beside it."""
     import ctypes
-    from pathlib import Path
 
-    libraries = sorted(Path(ca.__file__).parent.glob("libcasadi-tp-openblas*"))
-    if not libraries:
-        pytest.skip("this CasADi links another BLAS")
+    from nlpplan import cores
+
     p = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    nlpplan.solve(p, "ipopt", knot_every=4, gamma_step_deg=5.0)  # IPOPT's plugin is loaded now
+    loaded = cores._casadi_openblas_loaded()
+    if not loaded:
+        pytest.skip("this CasADi links another BLAS (or this is not Linux)")
+    for library in loaded:
+        ctypes.CDLL(library).openblas_set_num_threads(2)
+    cores.serial_casadi_blas.cache_clear()
     nlpplan.solve(p, "ipopt", knot_every=4, gamma_step_deg=5.0)
-    assert ctypes.CDLL(str(libraries[0])).openblas_get_num_threads() == 1
+    assert cores._casadi_openblas_loaded() == loaded
+    assert [ctypes.CDLL(library).openblas_get_num_threads() for library in loaded] == [1] * len(loaded)
+
+
+@needs_compiler
+def test_a_library_without_the_loop_is_refused_and_the_blocks_fall_back_to_casadis_map(blocks, monkeypatch):
+    comp, b = blocks
+    from nlpplan.model.codegen import cache_dir
+
+    x = ca.SX.sym("x")
+    codegen.compiled(ca.Function("no_loop_here", [x], [2 * x]))  # compiled() libraries carry no loop
+    without_loop = next(cache_dir().glob("no_loop_here_*.so"))
+    with pytest.raises(OSError, match="no_loop_here_"):
+        point_loops.PointLoop(b.functions["pt_f"], without_loop)
+
+    def refuse(self, fn, library):
+        raise OSError(f"{library}: refused in this test")
+
+    monkeypatch.setattr(point_loops.PointLoop, "__init__", refuse)
+    monkeypatch.setattr(path_nlp, "_loop_failure_said", [])
+    fresh = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml").compiled()
+    with pytest.warns(RuntimeWarning, match="loop does not load"):
+        fallback = path_nlp.point_blocks(fresh)
+    assert fallback.compiled and not fallback.libraries
+    M = 50
+    A = path_nlp.linear_rows(M, np.ones((M - 1, 6), dtype=bool))
+    _, options = path_nlp.assemble(fallback, M, A, objective_scale=1e3, threads=2)
+    assert not any(isinstance(v, point_loops.MappedPoints) for v in fallback.loops.values())
+    x = np.random.default_rng(1).uniform(-1, 1, 6 * M)
+    assert np.all(np.isfinite(np.array(options["jac_g"](x, np.tile(fresh.parameters[0], M))[1].nonzeros())))
+
+
+@needs_compiler
+def test_one_point_uses_the_function_itself(blocks):
+    """The dwell point's one-point NLP: no loop, no callback in between."""
+    _, b = blocks
+    before = set(b.loops)
+    q, p = ca.MX.sym("q", 6), ca.MX.sym("p", b.n_p)
+    (g,) = path_nlp._point_map(b, "pt_g", 1, 2)(q, p)
+    assert set(b.loops) == before
+    args = [np.linspace(-1, 1, 6), np.linspace(0.1, 1, b.n_p)]
+    assert np.array_equal(np.array(ca.Function("g", [q, p], [g])(*args)).ravel(),
+                          np.array(b.functions["pt_g"](*args)).ravel())
+
+
+@needs_compiler
+def test_the_solver_keeps_its_callbacks_alive_without_the_problem():
+    """CasADi holds no reference to a Python callback: the solver must, or a solver used after
+    its problem is gone would call freed callbacks."""
+    import gc
+
+    from nlpplan.planning.solvers import ipopt as ipopt_mod
+
+    p = nlpplan.load_problem(PROBLEMS / "milling_pocket_corners.toml")
+    solver, lbx, ubx, lbg, ubg, par = ipopt_mod.build_nlp(
+        p, p.n_points, max_iter=3, tol=1e-8, objective_scale=1e6, log_file=None, mu_init=None,
+        hessian="exact", linear_solver="mumps", threads=2)
+    x0 = np.clip(0.0, lbx, ubx)
+    del p
+    gc.collect()
+    out = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=par)
+    assert solver.stats()["return_status"] in ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+    assert np.all(np.isfinite(np.array(out["x"])))

@@ -39,7 +39,8 @@ LOOP_C = r"""
 /* nlpplan: one generated per-point function over points [start, end) (model/point_loops.py).
    Point k's input j is at in[j] + k*in_stride[j] (stride 0: shared by all points), its output
    j at out[j] + k*out_stride[j]; a NULL input or output stays NULL. arg, res, iw and w are
-   the function's work arrays (its sz_arg, sz_res, sz_iw, sz_w), one set per calling thread. */
+   the function's work arrays (its sz_arg, sz_res, sz_iw, sz_w), a set per chunk. mem = 0: the
+   functions are generated from SX expressions and keep no memory between calls. */
 typedef int (*nlpplan_point_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
 CASADI_SYMBOL_EXPORT int nlpplan_point_loop_int_size(void) { return (int) sizeof(casadi_int); }
 CASADI_SYMBOL_EXPORT int nlpplan_point_loop(nlpplan_point_fn f,
@@ -58,8 +59,8 @@ CASADI_SYMBOL_EXPORT int nlpplan_point_loop(nlpplan_point_fn f,
 """
 
 #: Chunks per thread (a slowed core hands its remaining chunks to the other), and the least work
-#: in a chunk: the pool's dispatch costs ~20-50 µs a chunk, so a function of 0.1 µs a point (the
-#: objective alone) gets 2 chunks at 10,000 points and the Hessian block (~20 µs) gets 16.
+#: in a chunk: the pool's dispatch costs ~20-50 µs a chunk, so at 10,000 points the objective
+#: block (~0.25 µs a point) gets 4-5 chunks and the Hessian block (~17-30 µs) gets 16.
 CHUNKS_PER_THREAD = 8
 MIN_CHUNK_SECONDS = 0.5e-3
 #: The points of the first call that run on the calling thread, timed: the function's cost per point.
@@ -104,12 +105,19 @@ class PointLoop:
     """The generated per-point function ``fn`` and the loop, from the library compiled from them."""
 
     def __init__(self, fn: ca.Function, library: Path):
-        lib = ctypes.CDLL(str(library))
-        if lib.nlpplan_point_loop_int_size() != ctypes.sizeof(_INT):
-            raise OSError(f"{library.name}: casadi_int is not {ctypes.sizeof(_INT)} bytes")
+        """Raises OSError when the library cannot serve (not loadable, no loop or no ``fn`` in it,
+        another integer width): the caller then maps ``fn`` in CasADi instead."""
+        try:
+            lib = ctypes.CDLL(str(library))
+            width = lib.nlpplan_point_loop_int_size()
+            function = getattr(lib, fn.name())
+        except (OSError, AttributeError) as exc:
+            raise OSError(f"{library}: {exc}") from None
+        if width != ctypes.sizeof(_INT):
+            raise OSError(f"{library}: casadi_int is {width} bytes, nlpplan calls it with {ctypes.sizeof(_INT)}")
         self.name = fn.name()
         self._library = lib  # keeps the library loaded
-        self._function = ctypes.cast(getattr(lib, self.name), ctypes.c_void_p).value
+        self._function = ctypes.cast(function, ctypes.c_void_p).value
         self._loop = lib.nlpplan_point_loop
         self._loop.restype = ctypes.c_int
         self._loop.argtypes = [ctypes.c_void_p, _INT, ctypes.c_void_p, ctypes.c_void_p, _INT, ctypes.c_void_p,
@@ -140,6 +148,8 @@ class MappedPoints(ca.Callback):
 
     def __init__(self, loop: PointLoop, M: int, shared: tuple[bool, ...], threads: int):
         ca.Callback.__init__(self)
+        if len(shared) > loop.n_in:
+            raise ValueError(f"{loop.name} has {loop.n_in} inputs; 'shared' names {len(shared)}")
         self.loop, self.M, self.threads = loop, int(M), int(threads)
         self.shared = tuple(bool(s) for s in shared) + (False,) * (loop.n_in - len(shared))
         self._in_stride = (_INT * loop.n_in)(*[0 if s else n for s, n in zip(self.shared, loop.nnz_in)])
@@ -192,7 +202,12 @@ class MappedPoints(ca.Callback):
         except BaseException:  # e.g. Ctrl-C: no chunk may still write once CasADi frees the buffers
             for f in futures:
                 f.cancel()
-            wait(futures)
+            while True:
+                try:
+                    wait(futures)
+                    break
+                except BaseException:  # a second Ctrl-C: the running chunks still end first
+                    continue
             raise
 
 

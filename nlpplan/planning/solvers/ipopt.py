@@ -85,6 +85,9 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
                                 n_times=0 if timed is None else M - 1, hessian=hessian, threads=threads)
     serial_casadi_blas()
     solver = ca.nlpsol("posture_nlp", "ipopt", nlp, {**opts, **derivatives})
+    # CasADi holds no reference to the Python callbacks that evaluate the compiled blocks
+    # (path_nlp.PointBlocks.loops): the solver keeps them alive for as long as it lives
+    solver.nlpplan_point_blocks = blocks
     limits = problem.robot.joint_limits
     lbx = np.tile(limits[:, 0], M)
     ubx = np.tile(limits[:, 1], M)

@@ -27,6 +27,8 @@ same assembly, same numbers (``tests/test_per_point_nlp.py``).
 
 from __future__ import annotations
 
+import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,10 +37,12 @@ import numpy as np
 
 from ...cores import resolve_threads
 from ...model import point_loops
-from ...model.codegen import content_key
+from ...model.codegen import cache_dir, content_key
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
 BLOCKS_VERSION = "pt-blocks-3"
+_loops_lock = threading.Lock()
+_loop_failure_said: list = []  # the loop's load failure, said once per process
 
 
 @dataclass
@@ -50,8 +54,8 @@ class PointBlocks:
     n_p: int                 # parameters per point
     compiled: bool           # generated C (True) or CasADi's virtual machine
     key: str                 # the cache key (content hash)
-    libraries: dict = field(default_factory=dict)  # name -> the .so holding it (compiled only)
-    loops: dict = field(default_factory=dict)      # (name, M, threads) -> its MappedPoints, kept alive
+    libraries: dict = field(default_factory=dict)  # name -> the .so holding it and its loop (compiled)
+    loops: dict = field(default_factory=dict)      # name -> PointLoop; (name, M, threads, shared) -> MappedPoints
 
 
 def _symbolic_blocks(point_nlp: ca.Function) -> dict[str, ca.Function]:
@@ -143,7 +147,7 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
         return comp._maps[memo]
     point_nlp = comp.point_nlp
     n_g, n_p = int(point_nlp.size1_out(1)), int(point_nlp.size1_in(1))
-    functions, libraries = None, {}
+    functions, libraries, loops = None, {}, {}
     if codegen:
         start_point_blocks(comp, codegen=codegen, hessian=hessian)  # unless started already
         pending = comp._maps.pop(("pending",) + memo)
@@ -151,12 +155,21 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
         key = pending.key
         if functions is not None:
             libraries = {name: pending.library_of(name) for name in functions}
+        try:
+            loops = {name: point_loops.PointLoop(functions[name], Path(lib)) for name, lib in libraries.items()}
+        except OSError as exc:
+            libraries = {}
+            if not _loop_failure_said:
+                _loop_failure_said.append(True)
+                warnings.warn(f"the compiled per-point loop does not load ({exc}): nlpplan maps the compiled "
+                              f"blocks in CasADi instead (same numbers, less parallel); clear {cache_dir()}",
+                              RuntimeWarning, stacklevel=2)
     else:
         key, _ = _library(comp, hessian)
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp)
-    blocks = PointBlocks(functions, n_g, n_p, compiled, key, libraries)
+    blocks = PointBlocks(functions, n_g, n_p, compiled, key, libraries, loops)
     comp._maps[memo] = blocks
     return blocks
 
@@ -219,14 +232,12 @@ def _point_map(blocks: PointBlocks, name: str, M: int, threads: int, shared: tup
     output j: M·nnz_out(j)). Compiled: the library's own loop on ``threads`` pool threads
     (:class:`~nlpplan.model.point_loops.MappedPoints`); else CasADi's ``map`` in the VM."""
     fn = blocks.functions[name]
-    library = blocks.libraries.get(name)
-    if library is not None:
+    if name in blocks.libraries and M > 1:  # one point: the function itself, no loop
         memo = (name, M, threads, tuple(shared))
-        if memo not in blocks.loops:
-            if name not in blocks.loops:
-                blocks.loops[name] = point_loops.PointLoop(fn, Path(library))
-            blocks.loops[memo] = point_loops.MappedPoints(blocks.loops[name], M, shared, threads)
-        mapped_points = blocks.loops[memo]
+        with _loops_lock:  # two threads assembling at once share one callback (none is dropped)
+            mapped_points = blocks.loops.get(memo)
+            if mapped_points is None:
+                mapped_points = blocks.loops[memo] = point_loops.MappedPoints(blocks.loops[name], M, shared, threads)
         return lambda *inputs: mapped_points.call(list(inputs))
     mapped = _mapped(fn, M, threads)
     shared = tuple(shared) + (False,) * (fn.n_in() - len(shared))
@@ -254,13 +265,12 @@ def _block_diagonal(block: ca.Sparsity, M: int, n_rows: int, n_cols: int) -> ca.
 
 def _stacked(top: ca.Sparsity, top_nonzeros: ca.MX, bottom: ca.DM) -> ca.MX:
     """``vertcat(MX(top, top_nonzeros), bottom)`` as one gather of the nonzeros. (CasADi stacks
-    sparse matrices by transposing them; at 10,000 points that was ~7 ms of every constraint
-    Jacobian, serial, beside ~25 ms of threaded blocks.)"""
+    sparse matrices by transposing them: at 10,000 points the gather is 2–5 ms faster per
+    constraint Jacobian, serial time beside ~25 ms of threaded blocks.)"""
     n_top = top.nnz()
     order = ca.vertcat(ca.DM(top, np.arange(1, n_top + 1, dtype=float)),  # 1-based: no value is 0
                        ca.DM(bottom.sparsity(), np.arange(n_top + 1, n_top + bottom.nnz() + 1, dtype=float)))
     gather = np.array(order.nonzeros()).astype(np.int64) - 1
-    assert order.nnz() == n_top + bottom.nnz()
     values = ca.vertcat(top_nonzeros, ca.MX(ca.DM(bottom.nonzeros())))
     return ca.MX(order.sparsity(), values[gather.tolist()])
 
