@@ -952,20 +952,24 @@ def command_section_text(extra) -> list[str]:
              "warm code cache after one untimed run). *Methods* = every method's own time from its "
              "summary.json (without what it borrowed from another method of the same command); *report* = "
              "the sum of `report_timings_s` (planning the outcome: time laws, conventional reference, map, "
-             "compensation; then CSVs, plots, report.md). Targets: process ≤ 1.3 × methods at 1,000 and "
+             "compensation; then CSVs, plots, report.md) after the methods; *beside* = the stages that ran on a "
+             "forked child while the methods ran (`planning_beside_*`: the conventional reference, its time law "
+             "and the map when no DP or greedy ladder is shared; `nlpplan.beside`), not part of the wait unless "
+             "`planning_waiting_beside` says so. Targets: process ≤ 1.3 × methods at 1,000 and "
              "10,000 points; the 10,000-point IPOPT command ≤ 4 s.")
     L.append("")
-    L.append("| command | process (s) | methods (s) | process / methods | report stages (s) | largest stages (s) | peak mem (MB) | runs (s) | runs |")
-    L.append("|---|---|---|---|---|---|---|---|---|")
+    L.append("| command | process (s) | methods (s) | process / methods | report stages (s) | beside (s) | largest stages after the methods (s) | peak mem (MB) | runs (s) | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if not _ok(r) or r.get("process_wall_s") is None:
-            L.append(f"| `{r.get('options')}` | {_failed(r)} | | | | | | | {r.get('repeats', 0)} |")
+            L.append(f"| `{r.get('options')}` | {_failed(r)} | | | | | | | | {r.get('repeats', 0)} |")
             continue
-        stages = sorted((r.get("stages") or {}).items(), key=lambda kv: -kv[1])[:3]
+        stages = sorted(((k, v) for k, v in (r.get("stages") or {}).items()
+                         if not k.startswith("planning_beside_")), key=lambda kv: -kv[1])[:3]
         top = ", ".join(f"{k} {v:.2f}" for k, v in stages)
         runs = ", ".join(fmt(x) for x in r.get("runs_s") or [])
         L.append(f"| `{r['options']}` | {fmt(r['process_wall_s'])} | {fmt(r['methods_s'])} | {r['ratio']:.2f}× | "
-                 f"{fmt(r['report_s'])} | {top} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
+                 f"{fmt(r['report_s'])} | {fmt(r.get('beside_s') or 0.0)} | {top} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
     return L
 
 

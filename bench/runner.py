@@ -456,7 +456,10 @@ def run_command(problem: str, extra: tuple, *, max_s: float) -> dict:
         stages = summary.get("report_timings_s") or {}
         methods = _methods_time(summary)
         return {"process_wall_s": wall, "methods_s": methods, "ratio": wall / methods if methods > 0 else None,
-                "report_s": sum(stages.values()), "stages": stages, "exit_code": proc.returncode,
+                # stages that ran beside the methods (on a forked child) are not part of the wait
+                "report_s": sum(v for k, v in stages.items() if not k.startswith("planning_beside_")),
+                "beside_s": sum(v for k, v in stages.items() if k.startswith("planning_beside_")),
+                "stages": stages, "exit_code": proc.returncode,
                 "peak_rss_mb": usage.ru_maxrss / 1024.0, "load_start": load, "source_digest": source_digest()}
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -488,7 +491,8 @@ def command_section(args, limits, log) -> list[dict]:
             row.update({"process_wall_s": median([r["process_wall_s"] for r in ok]),
                         "methods_s": median([r["methods_s"] for r in ok]),
                         "ratio": median([r["ratio"] for r in ok if r["ratio"] is not None]),
-                        "report_s": median([r["report_s"] for r in ok]), "stages": mid["stages"],
+                        "report_s": median([r["report_s"] for r in ok]),
+                        "beside_s": median([r.get("beside_s", 0.0) for r in ok]), "stages": mid["stages"],
                         "peak_rss_mb": median([r["peak_rss_mb"] for r in ok]),
                         "load_start": median([r["load_start"] for r in ok]),
                         "runs_s": [r["process_wall_s"] for r in ok], "exit_code": mid["exit_code"],

@@ -282,6 +282,7 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
     from pathlib import Path
 
     from .files.report import check_results_target, foreign_entries
+    from .planning.outcome import start_independent
 
     problem = _load(problem_file)
     compensate = _compensation_requested(problem, problem_file, compensate)
@@ -308,10 +309,17 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         f"methods {', '.join(methods)}")
     with tempfile.TemporaryDirectory(prefix="nlpplan-") as scratch:
         log = Path(scratch) / "ipopt.log"
-        with _windows_on_cluster(problem, workers, scheduler, say):
-            runs, interrupted = _run_methods(problem, methods, say, quiet, log)
+        # the report's parts that wait for no method run beside the methods, on a second core
+        beside = start_independent(problem, methods)
+        try:
+            with _windows_on_cluster(problem, workers, scheduler, say):
+                runs, interrupted = _run_methods(problem, methods, say, quiet, log)
+        except BaseException:
+            if beside is not None:
+                beside.cancel()
+            raise
         _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, log, quiet,
-                      export_format, compensate=compensate, say=say)
+                      export_format, compensate=compensate, say=say, beside=beside)
 
 
 def _windows_on_cluster(problem, workers, scheduler, say):
@@ -433,7 +441,7 @@ def _run_methods(problem, methods, say, quiet: bool, log):
 
 def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, log,
                   quiet: bool, export_format: tuple = (), *, compensate: bool = False,
-                  say=None) -> None:
+                  say=None, beside=None) -> None:
     from pathlib import Path
 
     from .files.report import OBJECTIVE_UNITS, objective_stats, recorded_exports, timing_text, write_results
@@ -441,6 +449,9 @@ def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, 
 
     runs = {name: runs[name] for name in methods if name in runs}
     solved = [r for r in runs.values() if not isinstance(r, dict)]
+    if beside is not None and (interrupted is not None or not solved):
+        beside.cancel()  # nothing will compare against the reference
+        beside = None
     if interrupted is not None and not solved:
         click.echo("interrupted before any method finished: nothing was written (the previous "
                    "results folder, if any, is untouched)", err=True)
@@ -458,7 +469,7 @@ def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, 
         # everything the report needs, planned once (the conventional reference, time laws, map,
         # compensation), then written
         outcome = plan_outcome(problem, runs, compensate=compensate and interrupted is None,
-                               conventional=interrupted is None)
+                               conventional=interrupted is None, independent=beside)
         _say_reference_failure(outcome, runs, say or (lambda msg: None))
         command = f"nlpplan solve {problem_file}" + (" --compensate" if compensate else "")
         written = write_results(out, problem, runs, command=command, problem_text=text,

@@ -11,6 +11,13 @@ The parts share their ladders: the map takes the cells a DP or greedy ladder of 
 recorded; without one it builds a ladder of the map's own (subsampled) points only. The
 conventional reference reuses a DP/greedy ladder on its grid, and otherwise screens only the
 angles it needs (:func:`nlpplan.planning.solvers.conventional.solve_conventional`).
+
+Two cores at work (:mod:`nlpplan.beside`): when no method of the run brings a ladder to share,
+the parts that do not wait for the methods (the conventional reference, its time law, the map's
+own ladder) are :func:`plan_independent` — the solve command starts them on a forked child
+before the methods run (:func:`start_independent`) and hands them to :func:`plan_outcome`. The
+time laws of several plans are computed two at a time. Either way the values are the ones a
+serial run computes (``NLPPLAN_SERIAL=1``; ``tests/test_beside.py``).
 """
 
 from __future__ import annotations
@@ -29,9 +36,9 @@ from .ladder import MAP_MAX_POINTS, CellMap, _subsample, angle_grid, build_ladde
 from .result import Solution
 from .verify import TOLERANCES
 
-__all__ = ["CompensationOutcome", "Ellipsoid", "EllipsoidPosture", "MapCells", "Outcome", "Sweep",
-           "best_method", "compensation_settings", "conventional_reference", "plan_outcome",
-           "ranked_objective", "time_law_of"]
+__all__ = ["CompensationOutcome", "Ellipsoid", "EllipsoidPosture", "Independent", "MapCells", "Outcome",
+           "Sweep", "best_method", "compensation_settings", "conventional_reference", "plan_independent",
+           "plan_outcome", "ranked_objective", "start_independent", "time_law_of"]
 
 SWEEP_STEP_DEG = 1.0  #: α grid of the dwell-point sweep and of the ellipsoid's conventional posture
 #: Relative objective difference below which two methods are reported "equal" (the re-check's
@@ -126,9 +133,22 @@ class Outcome:
     timings: Mapping[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Independent:
+    """The parts of an :class:`Outcome` that need no method's solution (:func:`plan_independent`):
+    the conventional reference (Solution or failure record), its time law, the map's cells
+    (None for fewer than 2 points) and the seconds each took."""
+
+    reference: object
+    reference_time_law: object
+    optimisation_map: MapCells | None
+    timings: Mapping[str, float]
+
+
 # ---------------------------------------------------------------------------------------------
 def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None = None,
-                 reference=None, conventional: bool = False) -> Outcome:
+                 reference=None, conventional: bool = False,
+                 independent=None) -> Outcome:
     """Everything the report and the exporters need from ``runs`` (method -> Solution or a
     failure record ``{"status", "message"}``), in report order.
 
@@ -136,6 +156,10 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
     compensation of every solved method and the band of the best. ``reference``: the
     conventional plan (Solution or failure record) when already known; a ``conventional`` run
     in ``runs`` serves otherwise; with ``conventional=True`` and neither, it is planned here.
+    ``independent``: :func:`plan_independent` of this problem, or the handle
+    :func:`start_independent` returned (collected here; the wait is timed as ``waiting_beside``):
+    its reference (with ``conventional=True``) and map are used; its stage times are recorded as
+    ``beside_<stage>`` (they ran beside the methods, not after them).
     """
     timings: dict[str, float] = {}
 
@@ -150,22 +174,37 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
     if compensate is None:
         compensate = compensation_settings(problem).enabled
     best = best_method(problem, runs)
-    laws = timed("time_laws", lambda: {m: time_law_of(problem, r) for m, r in runs.items()
-                                        if isinstance(r, Solution)})
+    solved = any(isinstance(r, Solution) for r in runs.values())
+    if independent is not None and not isinstance(independent, Independent):
+        independent = timed("waiting_beside", independent.result)
+    if independent is not None:
+        timings.update({f"beside_{k}": float(v) for k, v in independent.timings.items()})
     if reference is None:
         reference = runs.get("conventional")
-    if reference is None and conventional and any(isinstance(r, Solution) for r in runs.values()):
-        reference = timed("conventional", conventional_reference, problem, runs)
+    if reference is None and conventional and solved:
+        reference = independent.reference if independent is not None \
+            else timed("conventional", conventional_reference, problem, runs)
+    plans = {m: r for m, r in runs.items() if isinstance(r, Solution)}
+    if isinstance(reference, Solution) and not any(r is reference for r in plans.values()) \
+            and (independent is None or reference is not independent.reference):
+        plans[_REFERENCE] = reference
+    laws = timed("time_laws", _time_laws, problem, plans)
     reference_law = None
     if isinstance(reference, Solution):
-        reference_law = laws.get("conventional") if "conventional" in runs and runs["conventional"] is reference \
-            else timed("time_laws", time_law_of, problem, reference)
+        if independent is not None and reference is independent.reference:
+            reference_law = independent.reference_time_law
+        else:
+            reference_law = laws.pop(_REFERENCE, None) if _REFERENCE in laws \
+                else next(laws[m] for m, r in plans.items() if r is reference)
     sweep_ladder = sweep = None
     if problem.kind == "dwell":
         sweep_ladder = timed("sweep", _sweep_ladder, problem, None)
         sweep = timed("sweep", _sweep_of, sweep_ladder)
     ellipsoid = timed("ellipsoid", _ellipsoid, problem, runs, best, sweep_ladder)
-    cells = timed("optimisation_map", optimisation_map_cells, problem, runs)
+    if independent is not None and _map_from_own_ladder(runs):
+        cells = independent.optimisation_map if solved and _has_postures(runs) else None
+    else:
+        cells = timed("optimisation_map", optimisation_map_cells, problem, runs)
     comp = timed("compensation", _compensation, problem, runs, best) if compensate else None
     deflection = timed("deflection", _deflection, problem, runs, reference)
     clearances, required = timed("clearance", _clearances, problem, runs, reference)
@@ -173,6 +212,62 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
                    reference_time_law=reference_law, optimisation_map=cells, sweep=sweep,
                    ellipsoid=ellipsoid, compensation=comp, deflection=deflection,
                    clearances=clearances, clearance_required=required, timings=timings)
+
+
+_REFERENCE = "\0conventional reference"  # the reference's key among the plans whose time laws are computed
+
+
+def _time_laws(problem, plans: Mapping[str, Solution]) -> dict:
+    """The time law of every plan, two at a time (:func:`nlpplan.beside.map_pair`)."""
+    from ..beside import map_pair
+
+    names = list(plans)
+    laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
+    return dict(zip(names, laws))
+
+
+def plan_independent(problem) -> Independent:
+    """What the report needs that waits for no method (see :class:`Independent`): the
+    conventional reference planned on its own, its time law, the map on a ladder of its own."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    reference = conventional_reference(problem, {})
+    timings["conventional"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    law = time_law_of(problem, reference) if isinstance(reference, Solution) else None
+    timings["time_laws"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cells = _map_cells(problem, *_map_ladder(problem, {})) if problem.n_points >= 2 else None
+    timings["optimisation_map"] = time.perf_counter() - t0
+    return Independent(reference, law, cells, timings)
+
+
+def independent_applies(problem, methods) -> bool:
+    """True when :func:`plan_independent` computes what the outcome of ``methods`` would: a path
+    or raster, no ``conventional`` run of its own, and no method that brings a ladder to share
+    (DP, greedy)."""
+    return problem.kind in ("path", "raster") and problem.n_points >= 2 \
+        and not {"conventional", "dp", "greedy"} & set(methods)
+
+
+def start_independent(problem, methods):
+    """:func:`plan_independent` started beside the caller (a :class:`nlpplan.beside.Beside`;
+    ``.result()`` collects it), or None when it does not apply (:func:`independent_applies`)."""
+    from ..beside import start
+
+    if not independent_applies(problem, methods):
+        return None
+    return start(plan_independent, problem)
+
+
+def _map_from_own_ladder(runs: Mapping[str, object]) -> bool:
+    """True when no run holds a ladder with cells (the map then builds its own)."""
+    return not any(isinstance(runs.get(m), Solution) and runs[m].extra.get("ladder") is not None
+                   and runs[m].extra["ladder"].cells is not None for m in ("dp", "greedy"))
+
+
+def _has_postures(runs: Mapping[str, object]) -> bool:
+    return any(isinstance(r, Solution) and r.table is not None for r in runs.values())
 
 
 #: Above this many CL points a plan's clearances are measured exactly only where they come
@@ -338,11 +433,14 @@ def _angle_zero_ladder(problem, options: Mapping):
 # ---------------------------------------------------------------------------------------------
 def optimisation_map_cells(problem, runs: Mapping[str, object]) -> MapCells | None:
     """The map of a path or raster (None for one point, or when no method has postures)."""
-    if problem.n_points < 2 or not any(isinstance(r, Solution) and r.table is not None for r in runs.values()):
+    if problem.n_points < 2 or not _has_postures(runs):
         return None
+    return _map_cells(problem, *_map_ladder(problem, runs))
+
+
+def _map_cells(problem, ladder, index, source) -> MapCells:
     from .solvers.conventional import pass_starts
 
-    ladder, index, source = _map_ladder(problem, runs)
     cells = ladder.cells
     step = float(math.degrees(ladder.angles[1] - ladder.angles[0])) if ladder.angles.size > 1 else 360.0
     points = index[cells.points]

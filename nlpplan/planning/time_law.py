@@ -63,6 +63,11 @@ _SAID: set = set()
 class TimeLawWarning(UserWarning):
     """The executed time law could not be computed with TOPP-RA; planned times used instead."""
 
+    @classmethod
+    def reissue(cls, message) -> None:
+        """Say ``message`` (raised on a forked child, :mod:`nlpplan.beside`) here, once."""
+        say_once(str(message))
+
 
 @dataclass(frozen=True, eq=False)
 class TimeLaw:

@@ -23,47 +23,72 @@ from .text import _bound, _count, _custom_text, _partial_text
 
 
 def _render(directory: Path, display: str) -> None:
+    """Draw the plots (two at a time, :func:`nlpplan.beside.map_pair`) and write report.md."""
+    from ...beside import map_pair
+
     summary, frames, sweep = _load(directory)
-    for name in PLOTS + (REPORT,):
+    for name in PLOTS + (REPORT,) + _extra_plot_files():
         with contextlib.suppress(FileNotFoundError):
             (directory / name).unlink()
-    prob = summary["problem"]
-    kind = prob["kind"]
-    plots = []
-    if kind in ("path", "raster") and frames:
-        plot_objective_per_point(directory / PLOT_OBJECTIVE, frames, summary)
-        plots.append((PLOT_OBJECTIVE, "Objective per point", _caption_objective(summary)))
-        plot_angle_sequence(directory / PLOT_ANGLES, frames, summary)
-        plots.append((PLOT_ANGLES, "Redundant angle per point", _caption_angles(summary)))
-        if plot_joint_angles(directory / PLOT_JOINTS, frames, summary):
-            plots.append((PLOT_JOINTS, "Joint angles along the path", _caption_joints(summary)))
-    if kind == "dwell" and sweep is not None:
-        plot_sweep(directory / PLOT_SWEEP, sweep, frames, summary)
-        plots.append((PLOT_SWEEP, "Sweep of the redundant angle", _caption_sweep(summary, sweep)))
-    if kind in ("path", "raster") and _has_times(frames):
-        plot_feed(directory / PLOT_FEED, frames, summary)
-        plots.append((PLOT_FEED, "Programmed, planned and executed TCP feed", _caption_feed(summary)))
-    if summary.get("ellipsoid"):
-        plot_compliance_ellipsoids(directory / PLOT_ELLIPSOID, summary["ellipsoid"], summary)
-        plots.append((PLOT_ELLIPSOID, "Translational compliance ellipsoid",
-                      _caption_ellipsoid(summary)))
+    jobs = _plot_jobs(directory, summary, frames, sweep)
+    _matplotlib_loaded()  # once, before the fork: the child inherits it
+    drawn = map_pair(lambda job: job(), [job for _, job in jobs])
+    plots = [entry for (_, _), entries in zip(jobs, drawn) for entry in entries]
     summary["slowest_segments"] = {m: _slowest_segments(f) for m, f in frames.items()}  # not saved
     summary["chosen_angles"] = {m: _unwrap_deg(f["angle_deg"].to_numpy(dtype=float))  # not saved
                                 for m, f in frames.items() if "angle_deg" in f.columns}
-    plots += _extra_plots(directory, summary, frames)
     _write_text(directory / REPORT, _report_markdown(summary, plots, display))
 
 
-def _extra_plots(directory: Path, summary: dict, frames: Mapping) -> list:
-    """Plots of the optional parts (compensation band, optimisation map), from saved files."""
+def _plot_jobs(directory: Path, summary: dict, frames: Mapping, sweep) -> list:
+    """``(name, job)`` per plot of this folder, in report order; ``job()`` draws the file and
+    returns its report entries ``[(file, title, caption)]`` (none when it drew nothing)."""
     from .. import compensation_files
     from . import optimisation_map
 
-    for name in (compensation_files.PLOT_BAND, optimisation_map.PLOT):
-        with contextlib.suppress(FileNotFoundError):
-            (directory / name).unlink()
-    return (optimisation_map.render(directory, summary, frames, _new_figure, _save)
-            + compensation_files.render(directory, summary, _new_figure, _save))
+    kind = summary["problem"]["kind"]
+    jobs = []
+
+    def add(name, draw, title, caption):
+        def job():
+            return [] if draw() is False else [(name, title, caption())]
+        jobs.append((name, job))
+
+    if kind in ("path", "raster") and frames:
+        add(PLOT_OBJECTIVE, lambda: plot_objective_per_point(directory / PLOT_OBJECTIVE, frames, summary),
+            "Objective per point", lambda: _caption_objective(summary))
+        add(PLOT_ANGLES, lambda: plot_angle_sequence(directory / PLOT_ANGLES, frames, summary),
+            "Redundant angle per point", lambda: _caption_angles(summary))
+        add(PLOT_JOINTS, lambda: plot_joint_angles(directory / PLOT_JOINTS, frames, summary),
+            "Joint angles along the path", lambda: _caption_joints(summary))
+    if kind == "dwell" and sweep is not None:
+        add(PLOT_SWEEP, lambda: plot_sweep(directory / PLOT_SWEEP, sweep, frames, summary),
+            "Sweep of the redundant angle", lambda: _caption_sweep(summary, sweep))
+    if kind in ("path", "raster") and _has_times(frames):
+        add(PLOT_FEED, lambda: plot_feed(directory / PLOT_FEED, frames, summary),
+            "Programmed, planned and executed TCP feed", lambda: _caption_feed(summary))
+    if summary.get("ellipsoid"):
+        add(PLOT_ELLIPSOID, lambda: plot_compliance_ellipsoids(directory / PLOT_ELLIPSOID,
+                                                               summary["ellipsoid"], summary),
+            "Translational compliance ellipsoid", lambda: _caption_ellipsoid(summary))
+    # the optional parts (optimisation map, compensation band), from saved files
+    jobs.append((optimisation_map.PLOT,
+                 lambda: optimisation_map.render(directory, summary, frames, _new_figure, _save)))
+    jobs.append((compensation_files.PLOT_BAND,
+                 lambda: compensation_files.render(directory, summary, _new_figure, _save)))
+    return jobs
+
+
+def _extra_plot_files() -> tuple:
+    from .. import compensation_files
+    from . import optimisation_map
+
+    return (compensation_files.PLOT_BAND, optimisation_map.PLOT)
+
+
+def _matplotlib_loaded() -> None:
+    from matplotlib.backends import backend_agg  # noqa: F401
+    from matplotlib import figure  # noqa: F401
 
 
 def section_writers() -> list:

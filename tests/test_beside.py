@@ -1,0 +1,157 @@
+"""Work beside the main process (:mod:`nlpplan.beside`, issue 26 item 16): calls on a forked
+child give what the parent computes, fail over to the parent, and the solve command's report is
+byte for byte the serial one (``NLPPLAN_SERIAL=1``)."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import nlpplan
+from nlpplan import beside
+from nlpplan.cli import main
+from nlpplan.planning import outcome as outcome_module
+from nlpplan.planning.result import Solution
+from nlpplan.planning.time_law import TimeLawWarning, say_once
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+needs_fork = pytest.mark.skipif(not beside.can_fork(), reason="no fork or a single core here")
+
+
+def _where_and_square(x):
+    return os.getpid(), x * x
+
+
+@needs_fork
+def test_map_pair_runs_every_second_item_on_a_child_and_keeps_the_order():
+    got = beside.map_pair(_where_and_square, list(range(7)))
+    assert [v for _, v in got] == [x * x for x in range(7)]
+    pids = [p for p, _ in got]
+    assert all(p == os.getpid() for p in pids[0::2])
+    assert len(set(pids[1::2])) == 1 and pids[1] != os.getpid()
+
+
+def test_serial_switch_runs_everything_in_line(monkeypatch):
+    monkeypatch.setenv("NLPPLAN_SERIAL", "1")
+    assert not beside.can_fork()
+    got = beside.map_pair(_where_and_square, [1, 2, 3])
+    assert got == [(os.getpid(), 1), (os.getpid(), 4), (os.getpid(), 9)]
+
+
+def _fails(x):
+    raise ValueError(f"bad {x}")
+
+
+@needs_fork
+def test_an_exception_on_the_child_reaches_the_caller_as_in_line():
+    job = beside.start(_fails, 3)
+    with pytest.raises(ValueError, match="bad 3"):
+        job.result()
+
+
+def _unpicklable(x):
+    return lambda: x + 1
+
+
+@needs_fork
+def test_a_value_that_does_not_pickle_is_computed_in_the_parent():
+    job = beside.start(_unpicklable, 4)
+    assert job.result()() == 5
+
+
+def _warns_once(x):
+    say_once(f"fallback for test {x}")
+    warnings.warn("plain warning from the child", UserWarning)
+    return x
+
+
+@needs_fork
+def test_the_childs_warnings_are_said_by_the_parent_once():
+    job = beside.start(_warns_once, 11)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert job.result() == 11
+        say_once("fallback for test 11")  # said already (by the child, re-issued here)
+    texts = [(str(w.message), w.category) for w in caught]
+    assert texts.count(("fallback for test 11", TimeLawWarning)) == 1
+    assert ("plain warning from the child", UserWarning) in texts
+
+
+def _sleeps(x):
+    import time
+    time.sleep(60)
+    return x
+
+
+@needs_fork
+def test_cancel_ends_the_child():
+    job = beside.start(_sleeps, 1)
+    pid = job._pid
+    job.cancel()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+
+
+# --------------------------------------------------------------------------- the outcome
+def _same_solution(a, b):
+    assert isinstance(a, Solution) and isinstance(b, Solution)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.fun == b.fun and a.status == b.status
+
+
+def test_the_independent_parts_are_the_serial_outcomes_parts():
+    problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    assert outcome_module.independent_applies(problem, ["ipopt"])
+    assert not outcome_module.independent_applies(problem, ["ipopt", "dp"])
+    runs = {"ipopt": nlpplan.solve(problem, "ipopt")}
+    serial = outcome_module.plan_outcome(problem, runs, conventional=True)
+    handle = outcome_module.start_independent(problem, ["ipopt"])
+    split = outcome_module.plan_outcome(problem, runs, conventional=True, independent=handle)
+    _same_solution(split.reference, serial.reference)
+    np.testing.assert_array_equal(split.reference_time_law.t, serial.reference_time_law.t)
+    np.testing.assert_array_equal(split.time_laws["ipopt"].t, serial.time_laws["ipopt"].t)
+    a, b = split.optimisation_map, serial.optimisation_map
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.angles, b.angles)
+    for field in ("points", "angle_index", "cost", "reason"):
+        np.testing.assert_array_equal(getattr(a.cells, field), getattr(b.cells, field))
+    assert split.deflection == serial.deflection
+    assert {"waiting_beside", "beside_conventional", "beside_time_laws"} <= set(split.timings)
+
+
+def test_the_time_laws_of_several_plans_are_each_plans_own():
+    problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    runs = {"dp": nlpplan.solve(problem, "dp"), "greedy": nlpplan.solve(problem, "greedy"),
+            "ipopt": nlpplan.solve(problem, "ipopt")}
+    laws = outcome_module._time_laws(problem, runs)
+    assert list(laws) == list(runs)
+    for name, run in runs.items():
+        np.testing.assert_array_equal(laws[name].t, outcome_module.time_law_of(problem, run).t)
+
+
+@needs_fork
+def test_the_solve_command_writes_what_the_serial_command_writes(tmp_path, monkeypatch):
+    runner = CliRunner()
+    for name, env in (("two", {}), ("serial", {"NLPPLAN_SERIAL": "1"})):
+        got = runner.invoke(main, ["solve", str(PROBLEMS / "milling_path.toml"), "--method", "ipopt",
+                                   "--quiet", "--out", str(tmp_path / name)], env=env)
+        assert got.exit_code == 0, got.output
+    written = sorted(p.name for p in (tmp_path / "serial").iterdir())
+    assert written == sorted(p.name for p in (tmp_path / "two").iterdir())
+    assert "conventional.csv" in written and "optimisation_map.png" in written
+    for name in written:
+        if name in ("summary.json", "report.md", "ipopt.log"):  # dates and timings
+            continue
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+    def kept(name):  # the lines that do not hold a date, a timing or the folder's name
+        return [line for line in (tmp_path / name / "report.md").read_text().splitlines()
+                if "Written" not in line and "time" not in line.lower() and "warm start" not in line
+                and str(tmp_path) not in line]
+
+    assert kept("two") == kept("serial")
