@@ -955,21 +955,23 @@ def command_section_text(extra) -> list[str]:
              "compensation; then CSVs, plots, report.md) after the methods; *beside* = the stages that ran on a "
              "forked child while the methods ran (`planning_beside_*`: the conventional reference, its time law "
              "and the map when no DP or greedy ladder is shared; `nlpplan.beside`), not part of the wait unless "
-             "`planning_waiting_beside` says so. Targets: process ≤ 1.3 × methods at 1,000 and "
+             "`planning_waiting_beside` says so. *Imports* = a fresh interpreter that only imports "
+             "`nlpplan.cli`, `toppra` and matplotlib's Agg figure (`bench/runner.py` `FLOOR_IMPORTS`): a floor "
+             "under every process time. Targets: process ≤ 1.3 × methods at 1,000 and "
              "10,000 points; the 10,000-point IPOPT command ≤ 4 s.")
     L.append("")
-    L.append("| command | process (s) | methods (s) | process / methods | report stages (s) | beside (s) | largest stages after the methods (s) | peak mem (MB) | runs (s) | runs |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| command | process (s) | methods (s) | process / methods | report stages (s) | beside (s) | largest stages after the methods (s) | imports (s) | peak mem (MB) | runs (s) | runs |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if not _ok(r) or r.get("process_wall_s") is None:
-            L.append(f"| `{r.get('options')}` | {_failed(r)} | | | | | | | | {r.get('repeats', 0)} |")
+            L.append(f"| `{r.get('options')}` | {_failed(r)} | | | | | | | | | {r.get('repeats', 0)} |")
             continue
         stages = sorted(((k, v) for k, v in (r.get("stages") or {}).items()
                          if not k.startswith("planning_beside_")), key=lambda kv: -kv[1])[:3]
         top = ", ".join(f"{k} {v:.2f}" for k, v in stages)
         runs = ", ".join(fmt(x) for x in r.get("runs_s") or [])
         L.append(f"| `{r['options']}` | {fmt(r['process_wall_s'])} | {fmt(r['methods_s'])} | {r['ratio']:.2f}× | "
-                 f"{fmt(r['report_s'])} | {fmt(r.get('beside_s') or 0.0)} | {top} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
+                 f"{fmt(r['report_s'])} | {fmt(r.get('beside_s') or 0.0)} | {top} | {fmt(r['import_floor_s']) if r.get('import_floor_s') else '–'} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
     return L
 
 

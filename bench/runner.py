@@ -465,10 +465,28 @@ def run_command(problem: str, extra: tuple, *, max_s: float) -> dict:
         shutil.rmtree(out, ignore_errors=True)
 
 
+#: What every ``nlpplan solve`` process imports before and after its methods: the command, the
+#: executed time law's library (TOPP-RA) and the plots' (matplotlib's Agg figure).
+FLOOR_IMPORTS = "import nlpplan.cli, toppra, matplotlib.figure, matplotlib.backends.backend_agg"
+
+
+def import_floor(repeats: int) -> float:
+    """Median wall time of a fresh interpreter that only imports :data:`FLOOR_IMPORTS`: the part
+    of every command's process time that no solver or report speed-up removes."""
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", FLOOR_IMPORTS], cwd=str(ROOT), check=True)
+        times.append(time.perf_counter() - t0)
+    return median(times)
+
+
 def command_section(args, limits, log) -> list[dict]:
     """``nlpplan solve`` as a whole process beside the solver-only rows (issue 26 item 16): the
     process's wall time against the methods' own time, warm code cache (one untimed run first)."""
     rows = []
+    floor = import_floor(args.repeats)
+    log(f"command: interpreter + imports alone {floor:.2f} s")
     for problem, extra in COMMANDS:
         label = "nlpplan solve problems/" + problem + ("".join(" " + a for a in extra))
         warm = run_command(problem, extra, max_s=limits["max_s"])
@@ -485,7 +503,7 @@ def command_section(args, limits, log) -> list[dict]:
         M = int(problem.split("_")[-1].split(".")[0]) if problem.split("_")[-1].split(".")[0].isdigit() else 5
         row = {"section": "command", "M": M, "method": "nlpplan solve", "options": label,
                "config": "command_" + ("_".join(a.strip("-") for a in extra) or "file_methods"),
-               "repeats": len(runs)}
+               "repeats": len(runs), "import_floor_s": floor}
         if ok:
             mid = sorted(ok, key=lambda r: r["process_wall_s"])[len(ok) // 2]
             row.update({"process_wall_s": median([r["process_wall_s"] for r in ok]),
