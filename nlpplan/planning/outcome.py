@@ -242,11 +242,17 @@ def plan_independent(problem) -> Independent:
     return Independent(reference, law, cells, timings)
 
 
+#: Longer paths plan their independent parts after the methods, not beside them: the child's
+#: conventional ladder and time law would add their memory to the methods' (a million-point
+#: windowed solve is sized to the memory at hand).
+BESIDE_MAX_POINTS = 200_000
+
+
 def independent_applies(problem, methods) -> bool:
-    """True when :func:`plan_independent` computes what the outcome of ``methods`` would: a path
-    or raster, no ``conventional`` run of its own, and no method that brings a ladder to share
-    (DP, greedy)."""
-    return problem.kind in ("path", "raster") and problem.n_points >= 2 \
+    """True when :func:`plan_independent` computes what the outcome of ``methods`` would, and is
+    worth a child of its own: a path or raster of 2 to :data:`BESIDE_MAX_POINTS` points, no
+    ``conventional`` run of its own, and no method that brings a ladder to share (DP, greedy)."""
+    return problem.kind in ("path", "raster") and 2 <= problem.n_points <= BESIDE_MAX_POINTS \
         and not {"conventional", "dp", "greedy"} & set(methods)
 
 
