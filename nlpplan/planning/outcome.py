@@ -218,10 +218,13 @@ _REFERENCE = "\0conventional reference"  # the reference's key among the plans w
 
 
 def _time_laws(problem, plans: Mapping[str, Solution]) -> dict:
-    """The time law of every plan, two at a time (:func:`nlpplan.beside.map_pair`)."""
+    """The time law of every plan, two at a time (:func:`nlpplan.beside.map_pair`) up to
+    :data:`BESIDE_MAX_POINTS` points."""
     from ..beside import map_pair
 
     names = list(plans)
+    if problem.n_points > BESIDE_MAX_POINTS:  # one law's memory at a time
+        return {name: time_law_of(problem, plans[name]) for name in names}
     laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
     return dict(zip(names, laws))
 
