@@ -7,7 +7,7 @@ laws of several plans, the plots) run two at a time. :func:`start` forks a child
 
 Nothing depends on where a call ran: the child is a copy of the parent at the fork, so it
 computes exactly what the parent would (results are deterministic functions of their inputs),
-and whenever the child cannot deliver (no ``fork`` on this platform, a single core, the child
+and whenever the child cannot deliver (not Linux, a single core, the child
 raised, crashed or returned something that does not pickle), :meth:`Beside.result` runs the
 call in the parent instead. An exception of the call therefore reaches the caller as if the call
 had run in line. ``NLPPLAN_SERIAL=1`` runs every call in line (for debugging and for comparing
@@ -24,14 +24,19 @@ from __future__ import annotations
 
 import os
 import pickle
+import sys
 import warnings
 
 from .cores import available_cores
 
 
 def can_fork() -> bool:
-    """True when calls may run on a forked child: POSIX ``fork``, ≥ 2 cores, not disabled."""
-    return hasattr(os, "fork") and available_cores() >= 2 and os.environ.get("NLPPLAN_SERIAL", "") in ("", "0")
+    """True when calls may run on a forked child: Linux, ≥ 2 cores, not disabled.
+
+    Only Linux: on macOS a forked child of a process that loaded the system's frameworks (its
+    BLAS among them) may crash, which is why Python's own ``multiprocessing`` spawns there."""
+    return sys.platform.startswith("linux") and hasattr(os, "fork") and available_cores() >= 2 \
+        and os.environ.get("NLPPLAN_SERIAL", "") in ("", "0")
 
 
 class Beside:
