@@ -275,29 +275,35 @@ def _point_map(blocks: PointBlocks, name: str, M: int, threads: int, shared: tup
 
 
 def _block_diagonal(block: ca.Sparsity, M: int, n_rows: int, n_cols: int) -> ca.Sparsity:
-    """``blockdiag(block, ..., block)`` (M times) in the top-left corner of (n_rows, n_cols)."""
-    r, c = block.size1(), block.size2()
-    colind0 = np.array(block.colind(), dtype=np.int64)
-    row0 = np.array(block.row(), dtype=np.int64)
-    nnz = row0.size
-    counts = np.diff(colind0)
-    colind = np.concatenate([[0], np.cumsum(np.tile(counts, M))])
-    rows = (row0[None, :] + r * np.arange(M)[:, None]).ravel()
-    colind = np.concatenate([colind, np.full(n_cols - c * M, colind[-1])])
-    assert rows.size == nnz * M
-    return ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
+    """``blockdiag(block, ..., block)`` (M times) in the top-left corner of (n_rows, n_cols).
+
+    ``kron(I_M, block)`` in CasADi's own code: 2 ms at 10,000 points against 40 ms for the same
+    pattern built in numpy and handed over as Python lists."""
+    pattern = ca.kron(ca.Sparsity.diag(M), block)
+    if pattern.size() != (n_rows, n_cols):
+        pattern.resize(n_rows, n_cols)  # the rows and columns after the blocks stay empty
+    return pattern
 
 
 def _stacked(top: ca.Sparsity, top_nonzeros: ca.MX, bottom: ca.DM) -> ca.MX:
     """``vertcat(MX(top, top_nonzeros), bottom)`` as one gather of the nonzeros. (CasADi stacks
     sparse matrices by transposing them: at 10,000 points the gather is 2–5 ms faster per
-    constraint Jacobian, serial time beside ~25 ms of threaded blocks.)"""
-    n_top = top.nnz()
-    order = ca.vertcat(ca.DM(top, np.arange(1, n_top + 1, dtype=float)),  # 1-based: no value is 0
-                       ca.DM(bottom.sparsity(), np.arange(n_top + 1, n_top + bottom.nnz() + 1, dtype=float)))
-    gather = np.array(order.nonzeros()).astype(np.int64) - 1
+    constraint Jacobian, serial time beside ~25 ms of threaded blocks.)
+
+    Column-major, column c of the stack holds top's nonzeros of column c, then bottom's: the
+    gather is computed from the two column pointers (numpy), the pattern is CasADi's own
+    vertcat of the two patterns (0.07 s at 10,000 points, 0.2 s through a DM of positions)."""
+    pattern = ca.vertcat(top, bottom.sparsity())
+    top_col = np.asarray(top.colind(), dtype=np.int64)
+    bottom_col = np.asarray(bottom.sparsity().colind(), dtype=np.int64)
+    n_top, n_bottom = int(top_col[-1]), int(bottom_col[-1])
+    gather = np.empty(n_top + n_bottom, dtype=np.int64)
+    # top nonzero t of column c lands after the bottom nonzeros of the columns before c; bottom
+    # nonzero b of column c after the top nonzeros of the columns up to and including c
+    gather[np.arange(n_top) + np.repeat(bottom_col[:-1], np.diff(top_col))] = np.arange(n_top)
+    gather[np.arange(n_bottom) + np.repeat(top_col[1:], np.diff(bottom_col))] = n_top + np.arange(n_bottom)
     values = ca.vertcat(top_nonzeros, ca.MX(ca.DM(bottom.nonzeros())))
-    return ca.MX(order.sparsity(), values[gather.tolist()])
+    return ca.MX(pattern, values[gather.tolist()])
 
 
 def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, time_weight: float = 0.0,
