@@ -310,16 +310,19 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
     with tempfile.TemporaryDirectory(prefix="nlpplan-") as scratch:
         log = Path(scratch) / "ipopt.log"
         # the report's parts that wait for no method run beside the methods, on a second core
+        # and each method's time law starts as soon as that method is done
         beside = start_independent(problem, methods)
+        laws: dict = {}
         try:
             with _windows_on_cluster(problem, workers, scheduler, say):
-                runs, interrupted = _run_methods(problem, methods, say, quiet, log)
+                runs, interrupted = _run_methods(problem, methods, say, quiet, log, laws)
         except BaseException:
-            if beside is not None:
-                beside.cancel()
+            for job in [beside, *laws.values()]:
+                if job is not None:
+                    job.cancel()
             raise
         _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, log, quiet,
-                      export_format, compensate=compensate, say=say, beside=beside)
+                      export_format, compensate=compensate, say=say, beside=beside, laws=laws)
 
 
 def _windows_on_cluster(problem, workers, scheduler, say):
@@ -390,12 +393,15 @@ def _applicable(problem) -> list:
     return applicable_methods(problem)
 
 
-def _run_methods(problem, methods, say, quiet: bool, log):
-    """Run each method in order; returns ``(runs, interrupted)``: Ctrl-C stops, keeps the rest."""
+def _run_methods(problem, methods, say, quiet: bool, log, laws: dict | None = None):
+    """Run each method in order; returns ``(runs, interrupted)``: Ctrl-C stops, keeps the rest.
+    ``laws`` (a dict) receives, per solved method, its time law started beside the next methods
+    (:func:`nlpplan.planning.outcome.start_time_law`)."""
     import warnings
 
     from .errors import InfeasibleError
     from .files.report import timing_text
+    from .planning.outcome import start_time_law
     from .planning.solvers import solve as run_method
 
     runs = {}
@@ -424,6 +430,8 @@ def _run_methods(problem, methods, say, quiet: bool, log):
                     say(f"    warning: {w.message}")
                 runs[name] = sol
                 say(f"    {sol.status} in {timing_text(sol.timings, ' s')}")
+                if laws is not None and (job := start_time_law(problem, sol)) is not None:
+                    laws[name] = job
             except NlpplanError as exc:
                 bar.clear()
                 status = "infeasible" if isinstance(exc, InfeasibleError) else "solver_failed"
@@ -441,7 +449,7 @@ def _run_methods(problem, methods, say, quiet: bool, log):
 
 def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, log,
                   quiet: bool, export_format: tuple = (), *, compensate: bool = False,
-                  say=None, beside=None) -> None:
+                  say=None, beside=None, laws: dict | None = None) -> None:
     from pathlib import Path
 
     from .files.report import OBJECTIVE_UNITS, objective_stats, recorded_exports, timing_text, write_results
@@ -452,6 +460,10 @@ def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, 
     if beside is not None and (interrupted is not None or not solved):
         beside.cancel()  # nothing will compare against the reference
         beside = None
+    if interrupted is not None and laws:
+        for job in laws.values():
+            job.cancel()
+        laws = None
     if interrupted is not None and not solved:
         click.echo("interrupted before any method finished: nothing was written (the previous "
                    "results folder, if any, is untouched)", err=True)
@@ -469,7 +481,8 @@ def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, 
         # everything the report needs, planned once (the conventional reference, time laws, map,
         # compensation), then written
         outcome = plan_outcome(problem, runs, compensate=compensate and interrupted is None,
-                               conventional=interrupted is None, independent=beside)
+                               conventional=interrupted is None, independent=beside,
+                               time_laws_started=laws)
         _say_reference_failure(outcome, runs, say or (lambda msg: None))
         command = f"nlpplan solve {problem_file}" + (" --compensate" if compensate else "")
         written = write_results(out, problem, runs, command=command, problem_text=text,

@@ -5,6 +5,7 @@ byte for byte the serial one (``NLPPLAN_SERIAL=1``)."""
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from pathlib import Path
 
@@ -129,17 +130,20 @@ def test_the_time_laws_of_several_plans_are_each_plans_own():
     problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     runs = {"dp": nlpplan.solve(problem, "dp"), "greedy": nlpplan.solve(problem, "greedy"),
             "ipopt": nlpplan.solve(problem, "ipopt")}
-    laws = outcome_module._time_laws(problem, runs)
+    laws = outcome_module._time_laws(problem, runs, {"greedy": outcome_module.start_time_law(problem, runs["greedy"])})
     assert list(laws) == list(runs)
     for name, run in runs.items():
         np.testing.assert_array_equal(laws[name].t, outcome_module.time_law_of(problem, run).t)
 
 
 @needs_fork
-def test_the_solve_command_writes_what_the_serial_command_writes(tmp_path, monkeypatch):
+@pytest.mark.parametrize("methods", [["--method", "ipopt"], []], ids=["ipopt_alone", "file_methods"])
+def test_the_solve_command_writes_what_the_serial_command_writes(tmp_path, methods):
+    """IPOPT alone: the reference and the map beside the solve; the file's methods (DP first):
+    each method's time law beside the next methods."""
     runner = CliRunner()
     for name, env in (("two", {}), ("serial", {"NLPPLAN_SERIAL": "1"})):
-        got = runner.invoke(main, ["solve", str(PROBLEMS / "milling_path.toml"), "--method", "ipopt",
+        got = runner.invoke(main, ["solve", str(PROBLEMS / "milling_path.toml"), *methods,
                                    "--quiet", "--out", str(tmp_path / name)], env=env)
         assert got.exit_code == 0, got.output
     written = sorted(p.name for p in (tmp_path / "serial").iterdir())
@@ -149,9 +153,25 @@ def test_the_solve_command_writes_what_the_serial_command_writes(tmp_path, monke
         if name in ("summary.json", "report.md", "ipopt.log"):  # dates and timings
             continue
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
-    def kept(name):  # the lines that do not hold a date, a timing or the folder's name
-        return [line for line in (tmp_path / name / "report.md").read_text().splitlines()
+    def kept(name):  # without dates, timings (a results row's last cell) and the folder's name
+        return [re.sub(r"\| [0-9.]+( \(.*\))? \|$", "|", line)
+                for line in (tmp_path / name / "report.md").read_text().splitlines()
                 if "Written" not in line and "time" not in line.lower() and "warm start" not in line
                 and str(tmp_path) not in line]
 
     assert kept("two") == kept("serial")
+
+
+def test_each_methods_time_law_starts_with_that_methods_plan(tmp_path, monkeypatch):
+    seen = []
+    real = outcome_module.start_time_law
+
+    def recording(problem, solution):
+        seen.append(solution.method)
+        return real(problem, solution)
+
+    monkeypatch.setattr(outcome_module, "start_time_law", recording)
+    got = CliRunner().invoke(main, ["solve", str(PROBLEMS / "milling_path.toml"), "--quiet",
+                                    "--out", str(tmp_path / "r")])
+    assert got.exit_code == 0, got.output
+    assert sorted(seen) == ["dp", "greedy", "ipopt"] and len(set(seen)) == 3

@@ -38,7 +38,7 @@ from .verify import TOLERANCES
 
 __all__ = ["CompensationOutcome", "Ellipsoid", "EllipsoidPosture", "Independent", "MapCells", "Outcome",
            "Sweep", "best_method", "compensation_settings", "conventional_reference", "plan_independent",
-           "plan_outcome", "ranked_objective", "start_independent", "time_law_of"]
+           "plan_outcome", "ranked_objective", "start_independent", "start_time_law", "time_law_of"]
 
 SWEEP_STEP_DEG = 1.0  #: α grid of the dwell-point sweep and of the ellipsoid's conventional posture
 #: Relative objective difference below which two methods are reported "equal" (the re-check's
@@ -148,7 +148,7 @@ class Independent:
 # ---------------------------------------------------------------------------------------------
 def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None = None,
                  reference=None, conventional: bool = False,
-                 independent=None) -> Outcome:
+                 independent=None, time_laws_started: Mapping[str, object] | None = None) -> Outcome:
     """Everything the report and the exporters need from ``runs`` (method -> Solution or a
     failure record ``{"status", "message"}``), in report order.
 
@@ -159,7 +159,9 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
     ``independent``: :func:`plan_independent` of this problem, or the handle
     :func:`start_independent` returned (collected here; the wait is timed as ``waiting_beside``):
     its reference (with ``conventional=True``) and map are used; its stage times are recorded as
-    ``beside_<stage>`` (they ran beside the methods, not after them).
+    ``beside_<stage>`` (they ran beside the methods, not after them). ``time_laws_started``:
+    method -> the handle :func:`start_time_law` returned for that method's Solution in ``runs``
+    (started when it finished, while the next methods ran); collected here.
     """
     timings: dict[str, float] = {}
 
@@ -188,7 +190,7 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
     if isinstance(reference, Solution) and not any(r is reference for r in plans.values()) \
             and (independent is None or reference is not independent.reference):
         plans[_REFERENCE] = reference
-    laws = timed("time_laws", _time_laws, problem, plans)
+    laws = timed("time_laws", _time_laws, problem, plans, time_laws_started or {})
     reference_law = None
     if isinstance(reference, Solution):
         if independent is not None and reference is independent.reference:
@@ -217,16 +219,33 @@ def plan_outcome(problem, runs: Mapping[str, object], *, compensate: bool | None
 _REFERENCE = "\0conventional reference"  # the reference's key among the plans whose time laws are computed
 
 
-def _time_laws(problem, plans: Mapping[str, Solution]) -> dict:
-    """The time law of every plan, two at a time (:func:`nlpplan.beside.map_pair`) up to
-    :data:`BESIDE_MAX_POINTS` points."""
+def _time_laws(problem, plans: Mapping[str, Solution], started: Mapping[str, object]) -> dict:
+    """The time law of every plan: those ``started`` beside collected, the others two at a time
+    (:func:`nlpplan.beside.map_pair`) up to :data:`BESIDE_MAX_POINTS` points."""
     from ..beside import map_pair
 
-    names = list(plans)
+    names = [name for name in plans if name not in started]
     if problem.n_points > BESIDE_MAX_POINTS:  # one law's memory at a time
-        return {name: time_law_of(problem, plans[name]) for name in names}
-    laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
-    return dict(zip(names, laws))
+        laws = [time_law_of(problem, plans[name]) for name in names]
+    else:
+        laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
+    got = dict(zip(names, laws))
+    for name, handle in started.items():
+        if name in plans:
+            got[name] = handle.result()
+        else:
+            handle.cancel()
+    return {name: got[name] for name in plans}
+
+
+def start_time_law(problem, solution):
+    """:func:`time_law_of` ``solution`` started beside the caller (a :class:`nlpplan.beside.Beside`),
+    or None for a plan without a path or a path over :data:`BESIDE_MAX_POINTS` points."""
+    from ..beside import start
+
+    if not isinstance(solution, Solution) or problem.n_points < 2 or problem.n_points > BESIDE_MAX_POINTS:
+        return None
+    return start(time_law_of, problem, solution)
 
 
 def plan_independent(problem) -> Independent:
