@@ -58,6 +58,9 @@ SCREEN_FLUSH = 4
 JUMP_TRIGGER_DEG = 2.0  #: a joint step between samples above this is replayed finely (deg)
 REFINE = 16  #: sub-steps of a replayed sample
 SPEED_FACTOR = 2.0  #: a joint step above this many times the full-speed step of a sample fails
+#: The re-check replays at most this many moves at once (each move is replayed on its own, so
+#: the chunks give the whole replay's result; the peak memory is the chunk's, not the path's).
+CHECK_CHUNK = 20000
 
 BRANCH_PARTS = (("shoulder", 4), ("elbow", 2), ("wrist flip", 1))
 
@@ -176,11 +179,13 @@ def _check_motion(problem, Q: np.ndarray) -> MotionCheck:
         times = np.asarray(planned, dtype=float)[seg]
     else:
         times = np.full(seg.size, np.inf)
-    replay = replay_moves(problem, Q[seg], Q[seg + 1], seg, times, branches[seg], branches[seg + 1])
-    samples[seg] = replay.samples
-    max_step[seg] = replay.max_step
-    for (move, check), (fraction, detail, excess, side, joint) in replay.first.items():
-        failures.append(MotionFailure(int(seg[move]), check, fraction, detail, excess, side, joint))
+    for a in range(0, seg.size, CHECK_CHUNK):  # chunks of moves: memory bounded by the chunk, not the path
+        s, t = seg[a:a + CHECK_CHUNK], times[a:a + CHECK_CHUNK]
+        replay = replay_moves(problem, Q[s], Q[s + 1], s, t, branches[s], branches[s + 1])
+        samples[s] = replay.samples
+        max_step[s] = replay.max_step
+        for (move, check), (fraction, detail, excess, side, joint) in replay.first.items():
+            failures.append(MotionFailure(int(s[move]), check, fraction, detail, excess, side, joint))
     failures.sort(key=lambda f: (f.segment, f.fraction, f.check))
     return MotionCheck(tuple(failures), samples, max_step, branches)
 

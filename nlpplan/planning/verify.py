@@ -27,6 +27,9 @@ from .tolerance import INDEX_RTOL, SMOOTHNESS_TOL, bound_violation, step_excess,
 #: index/custom bounds and the smoothness bound follow the shared rule of planning/tolerance.py.
 TOLERANCES = {"position": 1e-6, "axis": 1e-6, "joint_limits": 1e-9, "smoothness": SMOOTHNESS_TOL,
               "index": INDEX_RTOL}
+#: Points evaluated at once by :func:`check` (each point on its own: the chunks give the whole
+#: path's values; the constraint values of only one chunk exist at a time).
+CHECK_CHUNK = 20000
 
 
 def check(problem, Q: np.ndarray, motion=None) -> tuple[dict, bool, float, pd.DataFrame]:
@@ -38,28 +41,44 @@ def check(problem, Q: np.ndarray, motion=None) -> tuple[dict, bool, float, pd.Da
     comp = problem.compiled()
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
     P = comp.parameters
-    report, g = comp.evaluate("point_check", Q, P)
-    f = report[:, [REPORT_COLUMNS.index("objective")]]
+    M = Q.shape[0]
+    values = np.empty((M, 6 + len(REPORT_COLUMNS)))   # the table: q1..q6, then the report columns
+    values[:, :6] = Q
+    obj = 6 + REPORT_COLUMNS.index("objective")
+    n_g = len(comp.g_names)
+    g_excess, g_ok, g_finite = np.zeros(n_g), np.ones(n_g, dtype=bool), True
+    spin_j = (comp.g_names.index("spin_reference") if problem.spin == "fixed" and problem.task.kind == "polishing"
+              else None)
+    spin_err = 0.0
+    for a in range(0, M, CHECK_CHUNK):  # chunks of points: the constraint values never exist for the whole path
+        b = min(M, a + CHECK_CHUNK)
+        report, g = comp.evaluate("point_check", Q[a:b], P[a:b])
+        values[a:b, 6:] = report
+        g_finite &= bool(np.all(np.isfinite(g)))
+        for j in range(comp.n_eq, n_g):  # equalities are reported below in SI (position, axis)
+            lo, hi = comp.g_lower[j], comp.g_upper[j]
+            col = g[:, j]
+            g_excess[j] = max(g_excess[j], float(np.max(bound_violation(col, lo, hi))))
+            # The rule the ladder and PSO screens use (planning/tolerance.py): relative to the
+            # bound's and the value's magnitude, so a bound in m or m/N is held as strictly as a
+            # dimensionless one, and an equality bound can be met.
+            g_ok[j] &= bool(np.all(within_bounds(col, lo, hi)))
+        if spin_j is not None:
+            spin_err = max(spin_err, float(np.max(np.abs(g[:, spin_j]))))
+    f = np.ascontiguousarray(values[:, obj])   # contiguous: the sum below adds in the same order as before
     violations: dict[str, float] = {}
-    feasible = bool(np.all(np.isfinite(f)) and np.all(np.isfinite(g)))
-    position_err = float(np.max(report[:, REPORT_COLUMNS.index("position_error")]))
-    axis_err = float(np.max(report[:, REPORT_COLUMNS.index("axis_error")]))
+    feasible = bool(np.all(np.isfinite(f)) and g_finite)
+    position_err = float(np.max(values[:, 6 + REPORT_COLUMNS.index("position_error")]))
+    axis_err = float(np.max(values[:, 6 + REPORT_COLUMNS.index("axis_error")]))
     violations["tcp_position_m"] = position_err
     violations["tool_axis_rad"] = axis_err
     feasible &= position_err <= TOLERANCES["position"] and axis_err <= TOLERANCES["axis"]
     for j, name in enumerate(comp.g_names):
-        if j < comp.n_eq:
-            continue  # equalities are reported above in SI (position, axis)
-        lo, hi = comp.g_lower[j], comp.g_upper[j]
-        col = g[:, j]
-        violations[name] = float(np.max(bound_violation(col, lo, hi)))
-        # The rule the ladder and PSO screens use (planning/tolerance.py): relative to the
-        # bound's and the value's magnitude, so a bound in m or m/N is held as strictly as a
-        # dimensionless one, and an equality bound can be met.
-        feasible &= bool(np.all(within_bounds(col, lo, hi)))
-    if problem.spin == "fixed" and problem.task.kind == "polishing":
-        spin_j = comp.g_names.index("spin_reference")
-        violations["spin_reference"] = float(np.max(np.abs(g[:, spin_j])))
+        if j >= comp.n_eq:
+            violations[name] = float(g_excess[j])
+            feasible &= bool(g_ok[j])
+    if spin_j is not None:
+        violations["spin_reference"] = spin_err
         feasible &= violations["spin_reference"] <= TOLERANCES["axis"]
     limits = problem.robot.joint_limits
     lim = float(np.max(np.maximum(0.0, np.maximum(limits[:, 0] - Q, Q - limits[:, 1]))))
@@ -78,10 +97,8 @@ def check(problem, Q: np.ndarray, motion=None) -> tuple[dict, bool, float, pd.Da
     if cell is not None:
         violations["clearance_m"] = cell.shortfall_m
         feasible &= cell.ok
-    table = pd.DataFrame(report, columns=list(REPORT_COLUMNS))
-    for j in range(6):
-        table.insert(j, f"q{j + 1}", Q[:, j])
-    fun = float(np.sum(f[:, 0]))
+    table = pd.DataFrame(values, columns=[f"q{j + 1}" for j in range(6)] + list(REPORT_COLUMNS), copy=False)
+    fun = float(np.sum(f))
     return violations, bool(feasible), fun, table
 
 

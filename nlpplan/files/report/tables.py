@@ -179,6 +179,10 @@ def _sweep_frame(problem, sweep):
     return pd.DataFrame(columns)
 
 
+#: Rows :func:`write_csv` formats at a time.
+CSV_CHUNK_ROWS = 20000
+
+
 def write_csv(frame, path, *, float_format: str = "%.9g", na_rep: str = "nan") -> None:
     """``frame.to_csv(path, index=False, float_format=..., lineterminator="\\n", na_rep=...)``,
     byte for byte, at a fraction of its cost (issue 26 item 16: pandas formats each value through
@@ -190,35 +194,44 @@ def write_csv(frame, path, *, float_format: str = "%.9g", na_rep: str = "nan") -
     through the same module); any other column type is left to pandas."""
     import pandas as pd
 
-    specs, columns = [], []
+    specs, sources = [], []   # per column: its % spec and how one chunk of rows becomes values
     for name in frame.columns:
         column = frame[name]
         dtype = column.dtype
         kind = dtype.kind if isinstance(dtype, np.dtype) else "O" if isinstance(dtype, pd.StringDtype) else None
-        values = column.tolist() if kind == "O" else column.to_numpy().tolist() if kind else None
+        if kind == "O":
+            values = column.tolist()
+            if not all(isinstance(v, str) for v in values):
+                kind = None
         if kind == "f":
+            data = column.to_numpy()
             if na_rep == "nan":  # ``%`` itself writes NaN as "nan" (and ±inf as "inf", "-inf")
                 specs.append(float_format)
-                columns.append(values)
+                sources.append(lambda a, b, d=data: d[a:b].tolist())
             else:
                 specs.append("%s")
-                columns.append([na_rep if v != v else float_format % v for v in values])
+                sources.append(lambda a, b, d=data: [na_rep if v != v else float_format % v for v in d[a:b].tolist()])
         elif kind in ("i", "u", "b"):
             specs.append("%s")
-            columns.append(values)
-        elif kind == "O" and all(isinstance(v, str) for v in values):
+            sources.append(lambda a, b, d=column.to_numpy(): d[a:b].tolist())
+        elif kind == "O":
             specs.append("%s")
-            columns.append([_csv_field(v) for v in values])
+            sources.append(lambda a, b, v=values: [_csv_field(t) for t in v[a:b]])
         else:  # anything else (NaN in text, dates, categories): pandas' own writer
             frame.to_csv(path, index=False, float_format=float_format, lineterminator="\n", na_rep=na_rep)
             return
     header = io.StringIO()
     csv.writer(header, lineterminator="\n").writerow([str(c) for c in frame.columns])
     row = ",".join(specs) + "\n"
+    n = len(frame)
     with open(path, "w", encoding="utf-8", newline="") as handle:
         handle.write(header.getvalue())
-        if columns and len(frame):
-            handle.write("".join([row % values for values in zip(*columns)]))
+        if sources:
+            # rows in chunks: the Python values and text of one chunk exist at a time (issue 30:
+            # a million-row CSV at once held ~1.3 GB of Python floats)
+            for a in range(0, n, CSV_CHUNK_ROWS):
+                b = min(n, a + CSV_CHUNK_ROWS)
+                handle.write("".join([row % values for values in zip(*(src(a, b) for src in sources))]))
 
 
 def _csv_field(text: str) -> str:

@@ -59,6 +59,8 @@ REPAIR_MIN_HALF = 5
 CLUSTER_WINDOW_POINTS = 2000
 #: Relative slack of the smoothness test at a join (the NLP's rows hold to IPOPT's constr_viol_tol).
 JOIN_STEP_RTOL = 1e-9
+#: Points whose IK branches :func:`interpolate_knots_chunked` holds at once.
+INTERPOLATE_CHUNK = 20000
 
 #: The options that are the windowed solve's own, never passed to a window's solve.
 _OWN = ("window_points", "window_overlap", "initial_q", "warm_solution", "log_file", "problem", "ladder")
@@ -221,8 +223,6 @@ class WindowProgress:
 def global_start(problem, params: dict):
     """``(Q0, fun or None, notes, borrowed seconds or None)``: the warm start of the whole path,
     as :func:`solve_ipopt` computes it (DP, greedy, or the given start)."""
-    from .ipopt import interpolate_knots
-
     M = problem.n_points
     ws, q = params.get("warm_solution"), params.get("initial_q")
     warm = params.get("warm_start", "dp")
@@ -246,12 +246,46 @@ def global_start(problem, params: dict):
         sol = solve_dp(problem, gamma_step_deg=params.get("gamma_step_deg", 1.0),
                        knot_every=params.get("knot_every", 1))
         every = params.get("knot_every", 1)
-        Q0 = sol.q if every == 1 else interpolate_knots(problem, sol)
+        Q0 = sol.q if every == 1 else interpolate_knots_chunked(problem, sol)
         return Q0, (sol.fun if every == 1 else None), list(sol.warnings), None, warm
     from .greedy import solve_greedy
 
     sol = solve_greedy(problem, gamma_step_deg=params.get("gamma_step_deg", 1.0))
     return sol.q, sol.fun, list(sol.warnings), None, warm
+
+
+def interpolate_knots_chunked(problem, knot_solution, chunk: int | None = None) -> np.ndarray:
+    """:func:`~nlpplan.planning.solvers.ipopt.interpolate_knots`, bit for bit, ``chunk`` points at a time.
+
+    That function tracks the IK branch point by point (``Q[k]`` = the solution nearest ``Q[k−1]``
+    at the interpolated angle): a walk, so a chunk continues exactly where the previous one ended
+    when it starts from that chunk's last posture. Only the chunk's frames and IK branches exist
+    at a time (~3 kB a point for the whole path at once; issue 30)."""
+    from ...model.ik import closed_form_branches, flange_targets, has_closed_form
+    from .ipopt import _track_branches, interpolate_knots
+
+    chunk = int(chunk or INTERPOLATE_CHUNK)
+    M = problem.n_points
+    if M <= chunk or not has_closed_form(problem.robot):   # the numeric IK walks point by point anyway
+        return interpolate_knots(problem, knot_solution)
+    knots = knot_solution.extra["knots"]
+    angles = np.unwrap(knot_solution.extra["knot_angles"])
+    Qk = knot_solution.extra["knot_q"]
+    lo, hi = problem.robot.joint_limits[:, 0], problem.robot.joint_limits[:, 1]
+    pass_start = problem.task.pass_starts()
+    held = {int(k): Qk[i] for i, k in enumerate(knots) if k > 0 and pass_start[k]}
+    Q = np.zeros((M, 6))
+    Q[0] = Qk[0]
+    for a in range(0, M, chunk):
+        r0, b = max(a - 1, 0), min(M, a + chunk)       # rows [r0, b): row r0 is the walk's already
+        k = np.arange(r0, b)
+        T = problem.target_frames(k, np.interp(k, knots, angles)[:, None])[:, 0]
+        branches, exists = closed_form_branches(problem.robot, flange_targets(problem.robot, T))
+        guess = np.column_stack([np.interp(k, knots, Qk[:, j]) for j in range(6)])
+        guess[0] = Q[r0]
+        local = {int(i) - r0: q for i, q in held.items() if r0 < i < b}
+        Q[r0 + 1:b] = _track_branches(branches, exists, guess, local, lo, hi)[1:]
+    return Q
 
 
 def broken_joins(problem, Q: np.ndarray, joins) -> list[int]:
