@@ -89,12 +89,15 @@ def _symbolic_blocks(point_nlp: ca.Function, clearance=None) -> dict[str, ca.Fun
 
 #: What goes into which C file, at which optimisation level (compiled concurrently). Measured
 #: on the seed path's problem (2-core VM, gcc 12, L_b in joint frame 3): the Hessian (29,500
-#: instructions) compiles in ~1.0–1.6 s at -O0 and runs at ~21–26 µs per point, against ~6 s and
-#: ~12–16 µs at -O1, -Og or -O1 with lighter register allocation (it dominates the compile); the
-#: constraint Jacobian (5,900) runs at 7.4 µs at -O0 against 5.9 µs at -O1 for a fifth of the
-#: compile; f, g and ∇f are small and gain from -O1.
+#: instructions) compiles in ~1.0–1.6 s at -O0 and runs at ~21–32 µs per point, against ~6–11 s
+#: and ~10–16 µs at -O1, -Og or -O1 with lighter register allocation (it dominates the compile;
+#: splitting its C function into parts did not make -O1 cheap: 5.7 s); the constraint Jacobian
+#: (5,900 instructions) runs at 5.8 µs per point at -O0 and 2.0 µs at -O1 for a compile of
+#: 0.3–0.5 s against 1.0 s, which ends before the Hessian's on the other core (a cold build waits
+#: no longer; a warm 10,000-point solve saves ~0.25 s of CPU over its 7 Jacobians); f, g and ∇f
+#: are small and gain from -O1.
 CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
-              "nlp_jac": (("pt_jac_g",), ("-O0",)),
+              "nlp_jac": (("pt_jac_g",), ("-O1",)),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
 
 
