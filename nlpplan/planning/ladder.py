@@ -146,11 +146,19 @@ def ik_nodes(robot, T_tcp: np.ndarray, *, with_branch: bool = False):
     return out + (branch[source],) if with_branch else out
 
 
+#: Least chunks per thread of a threaded ladder build (:func:`build_ladder`): the IK of the next
+#: chunks runs while the current one is screened, so the first chunk's IK is the only wait.
+CHUNKS_PER_THREAD = 4
+
+
 def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
                  chunk_targets: int = 20000, threads: int | None = None, cell: bool = True) -> Ladder:
     """Nodes of ``points`` (default all) over the angle grid ``angles`` (G,) rad.
 
-    The points are taken in chunks of about ``chunk_targets`` targets (bounded memory). With
+    The points are taken in chunks of about ``chunk_targets`` targets (bounded memory), and with
+    several threads in at least :data:`CHUNKS_PER_THREAD` chunks per thread (a short ladder, e.g.
+    the 101 knots of a 10,000-point path at 1°, is otherwise two chunks whose first IK nobody
+    overlaps: 0.33 s against 0.25 s in eight chunks, 2 cores). With
     ``threads`` > 1 (default: the calling method's ``threads`` option, :mod:`nlpplan.cores`, else
     every core) the closed-form IK of the next chunks runs in worker threads while the screen of
     the current one is evaluated (itself mapped over the threads); the chunks are independent
@@ -164,6 +172,9 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     points = np.arange(problem.n_points) if points is None else np.asarray(points)
     G = angles.size
     per_chunk = max(1, chunk_targets // max(G, 1))
+    count = resolve_threads(threads)
+    if count > 1 and has_closed_form(robot):
+        per_chunk = min(per_chunk, max(1, -(-len(points) // (CHUNKS_PER_THREAD * count))))
     layers, rejected = [None] * len(points), [None] * len(points)
     n_eval = 0
     map_rows = _subsample(len(points), MAP_MAX_POINTS)
@@ -175,7 +186,6 @@ def build_ladder(problem, angles: np.ndarray, *, points=None, spin: float = 0.0,
     cell_cost = np.full((map_rows.size, map_cols.size), np.inf)
     cell_key = np.full((map_rows.size, map_cols.size), np.iinfo(np.int64).max)
     cell_reach = np.zeros((map_rows.size, map_cols.size), dtype=bool)
-    count = resolve_threads(threads)
     screen = cell_screen(problem) if cell else None
     names = tuple(comp.h_names) + screen_names(screen, len(comp.h_names))
     # The numeric IK (robots without a closed form) calls CasADi functions: not from threads.
