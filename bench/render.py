@@ -899,7 +899,8 @@ def cache_section_text(extra) -> list[str]:
     if _ok(cold) and _ok(warm):
         L.append("")
         L.append(f"Cold / warm = {cold['e2e_s'] / warm['e2e_s']:.2f}× (target ≤ 1.5×); warm {fmt(warm['e2e_s'])} s "
-                 f"(target ≤ 4 s).")
+                 f"(target ≤ 4 s; issue 30's 10,000-point warm solve end to end ≤ 2 s: "
+                 f"{'met' if warm['e2e_s'] <= 2.0 else 'not met'}).")
     return L
 
 
