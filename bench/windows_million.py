@@ -1,0 +1,147 @@
+"""A million CL points (issue 30): `nlpplan solve --method ipopt --quiet` as fresh child processes on
+generated paths of 100,000, 200,000 and 1,000,000 points, IPOPT in windows.
+
+    python bench/windows_million.py                      # 100k, 200k, 1M; JSON to bench/windows_million.json
+    python bench/windows_million.py --points 20000 40000 --out /tmp/x.json
+    python bench/windows_million.py --render bench/windows_million.json   # the benchmarks.md section
+
+Each path is ``problems/milling_path_10000.toml`` with ``points`` raised, ``knot_every`` scaled
+with M (the same 100 knots, as the 100,000-point bench of issue 20) and ``[methods.ipopt]
+window_points`` (default 2000), written into a temporary folder. Peak memory is the child's
+``ru_maxrss`` (``os.wait4``): the whole command, report included. Targets: 1M peak ≤ 8 GB and
+≤ 12 × the 100,000-point time of the same run; 200k / 100k peak < 1.3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BASE = ROOT / "problems" / "milling_path_10000.toml"
+
+
+def problem_text(M: int, window: int) -> str:
+    text = BASE.read_text(encoding="utf-8")
+    text, n1 = re.subn(r"(?m)^points = 10000\b.*$", f"points = {M}", text)
+    text, n2 = re.subn(r"(?m)^knot_every = 100$", f"knot_every = {max(1, M // 100)}\nwindow_points = {window}", text)
+    text, n3 = re.subn(r'(?m)^name = "milling_path_10000"', f'name = "milling_path_{M}"', text)
+    if (n1, n2, n3) != (1, 1, 1):
+        raise SystemExit(f"{BASE}: the keys this bench rewrites are not where it expects them")
+    return text
+
+
+def run(M: int, window: int, max_s: float) -> dict:
+    tmp = Path(tempfile.mkdtemp(prefix=f"nlpplan_million_{M}_"))
+    try:
+        path = tmp / f"milling_path_{M}.toml"
+        path.write_text(problem_text(M, window), encoding="utf-8")
+        exe = shutil.which("nlpplan")
+        cmd = ([exe] if exe else [sys.executable, "-m", "nlpplan.cli"]) + [
+            "solve", str(path), "--method", "ipopt", "--quiet", "--out", str(tmp / "r")]
+        load = os.getloadavg()
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=str(tmp), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.perf_counter() - t0 > max_s:
+                os.killpg(proc.pid, 9)
+                os.wait4(proc.pid, 0)
+                return {"M": M, "error": f"killed after {max_s:.0f} s"}
+            time.sleep(0.05)
+        wall = time.perf_counter() - t0
+        code = os.waitstatus_to_exitcode(status)
+        out = {"M": M, "window_points": window, "command": " ".join(["nlpplan"] + cmd[1:]), "exit_code": code,
+               "wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "load_start": load,
+               "load_end": os.getloadavg()}
+        summary = tmp / "r" / "summary.json"
+        if not summary.is_file():
+            out["error"] = proc.stderr.read().decode(errors="replace")[-2000:]
+            return out
+        s = json.loads(summary.read_text())
+        ip = s["methods"]["ipopt"]
+        out.update({"status": ip.get("status"), "success": ip.get("success"), "fun_um": (ip.get("objective") or {}).get("value"),
+                    "message": ip.get("message"), "timings_s": ip.get("timings_s"),
+                    "report_timings_s": s.get("report_timings_s"),
+                    "csv_bytes": sum(f.stat().st_size for f in (tmp / "r").glob("*.csv")),
+                    "csv_rows": sum(1 for _ in open(tmp / "r" / "ipopt.csv")) - 1})
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def render(data: dict) -> str:
+    rows = {r["M"]: r for r in data["runs"]}
+    lines = ["## A million CL points (issue 30)", "",
+             f"`python bench/windows_million.py` ({data['date']}, {data['host']}): `nlpplan solve P --method ipopt "
+             f"--quiet` as a fresh child process on generated copies of `problems/milling_path_10000.toml` "
+             f"(`points` raised, `knot_every` = M/100, `[methods.ipopt] window_points = "
+             f"{data['window_points']}`), the whole command (solve, re-check, report, CSVs, plots); peak = "
+             f"the child's `ru_maxrss`. One run per size (a million points take too long to repeat); the "
+             f"machine is shared (2 cores, other jobs running: the load is in the table), so times are "
+             f"indicative, memory much less so.", "",
+             "| points | windows | process (s) | IPOPT solve (s) | re-check (s) | report (s) | peak mem (GB) | "
+             "objective (µm) | status | load start→end |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for M in sorted(rows):
+        r = rows[M]
+        if "error" in r:
+            lines.append(f"| {M:,} | | | | | | | | {r['error'][:80]} | |")
+            continue
+        t = r.get("timings_s") or {}
+        rep = sum((r.get("report_timings_s") or {}).values())
+        n_win = re.search(r"in (\d+) windows", r.get("message") or "")
+        lines.append(f"| {M:,} | {n_win.group(1) if n_win else '1'} | {r['wall_s']:.0f} | {t.get('solve', 0):.0f} | "
+                     f"{t.get('check', 0):.0f} | {rep:.0f} | {r['peak_rss_mb'] / 1024:.2f} | {r['fun_um']:.6f} | "
+                     f"{r['status']} | {r['load_start'][0]:.1f}→{r['load_end'][0]:.1f} |")
+    lines.append("")
+    if 100000 in rows and "error" not in rows[100000]:
+        a = rows[100000]
+        if 200000 in rows and "error" not in rows[200000]:
+            q = rows[200000]["peak_rss_mb"] / a["peak_rss_mb"]
+            lines.append(f"* 200,000 / 100,000 points peak memory: **{q:.2f}×** (target < 1.3: "
+                         f"{'met' if q < 1.3 else 'not met'}).")
+        if 1000000 in rows and "error" not in rows[1000000]:
+            b = rows[1000000]
+            tq = b["wall_s"] / a["wall_s"]
+            gb = b["peak_rss_mb"] / 1024
+            lines.append(f"* 1,000,000 points: peak **{gb:.2f} GB** (target ≤ 8 GB: {'met' if gb <= 8 else 'not met'}); "
+                         f"time **{tq:.1f}×** the 100,000-point run (target ≤ 12×: {'met' if tq <= 12 else 'not met'}); "
+                         f"its CSVs complete ({b['csv_rows']:,} rows in ipopt.csv, {b['csv_bytes'] / 2**20:.0f} MB of CSV).")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, nargs="+", default=[100000, 200000, 1000000])
+    ap.add_argument("--window", type=int, default=2000)
+    ap.add_argument("--max-s", type=float, default=3600.0)
+    ap.add_argument("--out", default=str(ROOT / "bench" / "windows_million.json"))
+    ap.add_argument("--render", metavar="JSON")
+    args = ap.parse_args()
+    if args.render:
+        print(render(json.loads(Path(args.render).read_text())))
+        return
+    data = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.processor() or platform.machine(),
+            "window_points": args.window, "runs": []}
+    for M in args.points:
+        r = run(M, args.window, args.max_s)
+        data["runs"].append(r)
+        print(json.dumps({k: r.get(k) for k in ("M", "wall_s", "peak_rss_mb", "status", "error")}), flush=True)
+        Path(args.out).write_text(json.dumps(data, indent=1))
+    print(render(data))
+
+
+if __name__ == "__main__":
+    main()
