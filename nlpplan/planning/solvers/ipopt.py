@@ -219,6 +219,9 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
 
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
     to start from; its time is then reported as this run's ``warm_start`` time.
+    ``codegen``: the per-point blocks as compiled C (``True``), in CasADi's virtual machine
+    (``False``), or compiled with the Hessian at -O1 (``"optimised"``: a longer one-time compile,
+    a Hessian ~3x faster per call; :data:`.path_nlp.OPTIMISED_HESSIAN`).
     ``window_points`` > 0: ``solve(problem, "ipopt", ...)`` solves a longer path in windows of
     that many points overlapping by ``window_overlap`` (:mod:`.windows`, which calls this
     function once per window); this function itself always solves one NLP.
@@ -233,6 +236,12 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         check_option("linear_solver", linear_solver, "mumps")
     except ModelError as exc:
         raise ModelError(f"ipopt linear_solver: {exc}") from None
+    from .path_nlp import check_codegen
+
+    try:
+        check_codegen(codegen)
+    except ModelError as exc:
+        raise ModelError(f"ipopt {exc}") from None
     options = {"warm_start": warm_start, "gamma_step_deg": gamma_step_deg, "knot_every": knot_every,
                "max_iter": max_iter, "tol": tol, "objective_scale": objective_scale, "mu_init": mu_init,
                "hessian": hessian, "linear_solver": linear_solver, "codegen": codegen, "threads": threads}

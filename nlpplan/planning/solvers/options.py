@@ -102,8 +102,12 @@ def check_option(key: str, value, default):
     """
     if value is None and (default is None or key in NULLABLE_OPTIONS):
         return None
+    if key == "codegen" and value == "optimised":  # ipopt: the Hessian compiled at -O1 (path_nlp.py)
+        return value
     if isinstance(default, bool):
         if not isinstance(value, bool):
+            if key == "codegen":
+                raise ModelError(f'expected true, false or "optimised", got {value!r}')
             raise ModelError(f"expected true or false, got {value!r}")
         return value
     if key == "linear_solver":

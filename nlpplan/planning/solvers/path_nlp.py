@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ...cores import resolve_threads
+from ...errors import ModelError
 from ...model import point_loops
 from ...model.codegen import cache_dir, content_key
 
@@ -101,6 +102,24 @@ CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
 
 
+#: ``codegen = "optimised"``: the Hessian in a C file of its own compiled at -O1 instead
+#: (measured as above: ~10 µs a point against ~31 µs at -O0, the same numbers bit for bit, a
+#: compile of ~6–11 s against ~1.3 s). Worth it where the Hessian calls outweigh a compile that is
+#: paid once per problem structure: long paths solved again and again (a 10,000-point solve calls
+#: it 6 times: ~1.3 s of CPU saved per solve). Not the default: a cold first solve waits for it.
+OPTIMISED_HESSIAN = ("nlp_hess_opt", ("-O1",))
+
+#: What ``codegen`` may be: compiled (``True``), CasADi's virtual machine (``False``), or compiled
+#: with the optimised Hessian (``"optimised"``).
+CODEGEN_CHOICES = (True, False, "optimised")
+
+
+def check_codegen(codegen) -> None:
+    """A one-line error unless ``codegen`` is one of :data:`CODEGEN_CHOICES`."""
+    if not any(codegen is c or (isinstance(c, str) and codegen == c) for c in CODEGEN_CHOICES):
+        raise ModelError(f"codegen: expected true, false or \"optimised\", got {codegen!r}")
+
+
 #: The C flags of every block of a problem with clearance rows (a cell): the rows' B-spline
 #: evaluations (de Boor, tensor contraction) are loops that -O0 leaves 3x slower (measured on a
 #: 40-ball block: 9.9 ms at -O0, 3.2 ms at -O1, 2.8 ms at -O2); the longer compile is cached.
@@ -123,22 +142,28 @@ def _definition_source() -> str:
 _STAGE = "compiling the NLP's per-point C code (once, cached)"
 
 
-def _memo(codegen: bool, hessian: str) -> tuple:
-    return ("point_blocks", bool(codegen), hessian == "exact")
+def _memo(codegen, hessian: str) -> tuple:
+    return ("point_blocks", bool(codegen), hessian == "exact", codegen == "optimised")
 
 
-def _library(comp, hessian: str):
-    """``(cache key, C file layout)`` of ``comp``'s per-point blocks."""
+def _library(comp, hessian: str, optimised: bool = False):
+    """``(cache key, C file layout)`` of ``comp``'s per-point blocks (``optimised``: the Hessian
+    from :data:`OPTIMISED_HESSIAN`'s file; the other files are the same ones)."""
     clearance = comp.clearance_rows()
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), _definition_source(), point_loops.LOOP_C,
-                      comp.point_nlp.serialize(), "" if clearance is None else clearance.key + repr(CELL_FLAGS))
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), _definition_source(),
+                      point_loops.LOOP_C, comp.point_nlp.serialize(),
+                      "" if clearance is None else clearance.key + repr(CELL_FLAGS))
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
+    if optimised and "nlp_hess" in layout:
+        del layout["nlp_hess"]
+        group, flags = OPTIMISED_HESSIAN
+        layout = {group: (("pt_hess",), flags), **layout}  # the largest first, as in CODE_FILES
     if clearance is not None:   # the distance field's B-spline code runs 3x faster at -O1 than at -O0
         layout = {name: (fns, CELL_FLAGS) for name, (fns, _) in layout.items()}
     return key, layout
 
 
-def start_point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> None:
+def start_point_blocks(comp, *, codegen=True, hessian: str = "exact") -> None:
     """Start compiling ``comp``'s per-point blocks if the cache lacks them, so the compilers run
     while the caller does other work (IPOPT: its warm start); :func:`point_blocks` collects them.
     :func:`cancel_point_blocks` stops compilers nobody will collect."""
@@ -147,7 +172,7 @@ def start_point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") ->
         return
     from ...model.codegen import start_library
 
-    key, layout = _library(comp, hessian)
+    key, layout = _library(comp, hessian, codegen == "optimised")
     comp._maps[("pending",) + memo] = start_library(layout, key, lambda: _symbolic_blocks(comp.point_nlp, comp.clearance_rows()),
                                                     stage=_STAGE, append_c=point_loops.LOOP_C)
 
@@ -158,7 +183,7 @@ def cancel_point_blocks(comp) -> None:
         comp._maps.pop(memo).cancel()
 
 
-def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> PointBlocks:
+def point_blocks(comp, *, codegen=True, hessian: str = "exact") -> PointBlocks:
     """The per-point functions of ``comp`` (a CompiledProblem): compiled C when possible.
 
     Cached per problem object (``comp._maps``) and on disk by content (the per-point function's
@@ -193,7 +218,7 @@ def point_blocks(comp, *, codegen: bool = True, hessian: str = "exact") -> Point
                               f"blocks in CasADi instead (same numbers, less parallel); clear {cache_dir()}",
                               RuntimeWarning, stacklevel=2)
     else:
-        key, _ = _library(comp, hessian)
+        key, _ = _library(comp, hessian, codegen == "optimised")
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp, clearance)
