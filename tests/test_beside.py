@@ -4,8 +4,10 @@ byte for byte the serial one (``NLPPLAN_SERIAL=1``)."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
+import sys
 import warnings
 from pathlib import Path
 
@@ -77,11 +79,48 @@ def test_the_childs_warnings_are_said_by_the_parent_once():
     job = beside.start(_warns_once, 11)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        assert job.result() == 11
-        say_once("fallback for test 11")  # said already (by the child, re-issued here)
-    texts = [(str(w.message), w.category) for w in caught]
-    assert texts.count(("fallback for test 11", TimeLawWarning)) == 1
-    assert ("plain warning from the child", UserWarning) in texts
+        assert job.result() == 11 and job.delivered
+        texts = [(str(w.message), w.category) for w in caught]
+        assert texts.count(("fallback for test 11", TimeLawWarning)) == 1   # the child's, said here
+        assert texts.count(("plain warning from the child", UserWarning)) == 1
+        assert caught[-1].filename == __file__   # at the place it was raised
+        say_once("fallback for test 11")  # said already: not again
+        assert len(caught) == 2
+
+
+def _warns_at_one_place(x):
+    warnings.warn("one place, many calls", UserWarning)
+    return x
+
+
+@needs_fork
+def test_a_warning_raised_at_one_place_prints_as_often_as_in_line(monkeypatch):
+    def count(env):
+        monkeypatch.setenv("NLPPLAN_SERIAL", env)
+        globals().pop("__warningregistry__", None)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")  # once per place, as Python's default
+            beside.map_pair(_warns_at_one_place, [1, 2, 3, 4])
+        return len(caught)
+
+    assert count("0") == count("1") == 1
+
+
+def _big_then_fails(x):
+    if x == 0:
+        raise ValueError("parent half fails")
+    return b"x" * 2_000_000  # larger than a pipe's buffer: the child blocks until read
+
+
+@needs_fork
+def test_when_the_parents_half_fails_the_child_is_stopped_and_reaped():
+    before = set(os.listdir("/proc/self/fd"))
+    with pytest.raises(ValueError, match="parent half fails") as failure:
+        beside.map_pair(_big_then_fails, [0, 1])
+    with pytest.raises(ChildProcessError):  # no child left, while the traceback still holds the handle
+        os.waitpid(-1, os.WNOHANG)
+    del failure
+    assert set(os.listdir("/proc/self/fd")) <= before
 
 
 def _sleeps(x):
@@ -93,10 +132,47 @@ def _sleeps(x):
 @needs_fork
 def test_cancel_ends_the_child():
     job = beside.start(_sleeps, 1)
-    pid = job._pid
+    pid = job._child["pid"]
     job.cancel()
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)
+
+
+@needs_fork
+def test_a_dropped_handle_kills_and_reaps_its_child():
+    import gc
+
+    job = beside.start(_sleeps, 1)
+    pid = job._child["pid"]
+    del job
+    gc.collect()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+
+
+def test_no_fork_while_another_librarys_thread_is_alive():
+    import threading
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, name="distributed-like", daemon=True)
+    other.start()
+    try:
+        assert not beside.can_fork()
+        job = beside.start(_where_and_square, 3)
+        assert job.result() == (os.getpid(), 9) and not job.delivered
+    finally:
+        stop.set()
+        other.join()
+    if not sys.platform.startswith("linux") or os.cpu_count() < 2:
+        return
+    stop.clear()
+    own = threading.Thread(target=stop.wait, name="nlpplan-points_0", daemon=True)  # an idle pool of ours
+    own.start()
+    try:
+        assert beside.can_fork() == (beside.available_cores() >= 2 and not os.environ.get("NLPPLAN_SERIAL"))
+    finally:
+        stop.set()
+        own.join()
 
 
 # --------------------------------------------------------------------------- the outcome
@@ -114,6 +190,7 @@ def test_the_independent_parts_are_the_serial_outcomes_parts():
     serial = outcome_module.plan_outcome(problem, runs, conventional=True)
     handle = outcome_module.start_independent(problem, ["ipopt"])
     split = outcome_module.plan_outcome(problem, runs, conventional=True, independent=handle)
+    assert handle.delivered == beside.can_fork()   # the child's value, not a second computation
     _same_solution(split.reference, serial.reference)
     np.testing.assert_array_equal(split.reference_time_law.t, serial.reference_time_law.t)
     np.testing.assert_array_equal(split.time_laws["ipopt"].t, serial.time_laws["ipopt"].t)
@@ -153,6 +230,17 @@ def test_the_solve_command_writes_what_the_serial_command_writes(tmp_path, metho
         if name in ("summary.json", "report.md", "ipopt.log"):  # dates and timings
             continue
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+    def untimed(value):  # summary.json without dates and timings (the cycle times stay)
+        if isinstance(value, dict):
+            return {k: untimed(v) for k, v in value.items()
+                    if k not in ("date", "timings_s", "report_timings_s", "time_s", "seconds")}
+        if isinstance(value, list):
+            return [untimed(v) for v in value]
+        return value
+
+    two, serial = (json.loads((tmp_path / n / "summary.json").read_text()) for n in ("two", "serial"))
+    assert untimed(two) == untimed(serial)
+
     def kept(name):  # without dates, timings (a results row's last cell) and the folder's name
         return [re.sub(r"\| [0-9.]+( \(.*\))? \|$", "|", line)
                 for line in (tmp_path / name / "report.md").read_text().splitlines()

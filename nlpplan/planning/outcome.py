@@ -225,15 +225,17 @@ def _time_laws(problem, plans: Mapping[str, Solution], started: Mapping[str, obj
     from ..beside import map_pair
 
     names = [name for name in plans if name not in started]
-    if problem.n_points > BESIDE_MAX_POINTS:  # one law's memory at a time
-        laws = [time_law_of(problem, plans[name]) for name in names]
-    else:
-        laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
-    got = dict(zip(names, laws))
-    for name, handle in started.items():
-        if name in plans:
-            got[name] = handle.result()
+    try:
+        if problem.n_points > BESIDE_MAX_POINTS:  # one law's memory at a time
+            laws = [time_law_of(problem, plans[name]) for name in names]
         else:
+            laws = map_pair(lambda name: time_law_of(problem, plans[name]), names)
+        got = dict(zip(names, laws))
+        for name, handle in started.items():
+            if name in plans:
+                got[name] = handle.result()
+    finally:  # whatever was not collected (a plan no longer in the runs, an error) is stopped
+        for handle in started.values():
             handle.cancel()
     return {name: got[name] for name in plans}
 
