@@ -91,3 +91,62 @@ def test_csv_written_in_row_chunks_is_pandas_byte_for_byte(tmp_path, monkeypatch
         frame.to_csv(theirs, index=False, float_format="%.9g", lineterminator="\n", na_rep=na)
         assert ours.read_bytes() == theirs.read_bytes(), chunk
     assert len(ours.read_text().splitlines()) == n + 1
+
+
+_CHILD = r"""
+import json, sys, tracemalloc
+import numpy as np
+import nlpplan
+from nlpplan.planning import motion, verify
+from nlpplan.planning.solvers import solve, windows
+chunk = int(sys.argv[2])
+windows.INTERPOLATE_CHUNK = verify.CHECK_CHUNK = motion.CHECK_CHUNK = chunk
+work = {}
+def phase(name):   # the phase's working memory: its heap peak above what it started and ended with
+    real = getattr(windows, name)
+    def run(*a, **k):
+        start = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        out = real(*a, **k)
+        end, peak = tracemalloc.get_traced_memory()
+        work[name] = max(work.get(name, 0), peak - max(start, end))
+        return out
+    setattr(windows, name, run)
+for name in ("global_start", "interpolate_knots_chunked", "serial_runner", "finish"):
+    # the warm start (the DP on the knots, then interpolated on every point), the windows, the joined plan's re-check
+    phase(name)
+problem = nlpplan.load_problem(sys.argv[1])
+tracemalloc.start()
+sol = solve(problem, "ipopt")
+print(json.dumps({"points": problem.n_points, "windows": len(sol.extra["windows"]), "success": bool(sol.success),
+                  "work": work}))
+"""
+
+
+def _windowed_solve_memory(tmp_path, M: int, chunk: int) -> dict:
+    text = (ROOT / "problems" / "milling_path_10000.toml").read_text()
+    text = text.replace("points = 10000 ", f"points = {M} ").replace(
+        "knot_every = 100\n", f"knot_every = {M // 100}\nwindow_points = 300\nwindow_overlap = 20\n")
+    path = tmp_path / f"path_{M}.toml"
+    path.write_text(text)
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(chunk)], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_working_memory_of_a_windowed_solve_does_not_grow_with_the_path(tmp_path):
+    """A child process per path (fresh caches), the Python heap traced: each phase of the
+    windowed solve (the global warm start, the windows, the joined plan's re-check) has a working
+    memory, its peak above what it starts and ends with. With 1000-point chunks and 300-point
+    windows it stays put when the path grows 4x; with chunks as long as the path (the whole-path
+    steps at once) the warm start's and the re-check's grow with it."""
+    small = _windowed_solve_memory(tmp_path, 2000, 1000)
+    large = _windowed_solve_memory(tmp_path, 8000, 1000)
+    assert small["success"] and large["success"] and large["windows"] > small["windows"] >= 7
+    for name, w in small["work"].items():
+        assert large["work"][name] < 1.1 * w + 2 ** 19, (name, small["work"], large["work"])
+    whole = _windowed_solve_memory(tmp_path, 8000, 10 ** 9)
+    for name in ("interpolate_knots_chunked", "finish"):
+        assert whole["work"][name] > large["work"][name] + 3 * 2 ** 20, (name, large["work"], whole["work"])

@@ -160,7 +160,9 @@ def check_motion(problem, Q: np.ndarray) -> MotionCheck:
 def _check_motion(problem, Q: np.ndarray) -> MotionCheck:
     robot = problem.robot
     M = Q.shape[0]
-    branches = branch_of(robot, Q) if np.all(np.isfinite(Q)) else np.full(M, -1, dtype=int)
+    branches = (np.concatenate([branch_of(robot, Q[a:a + CHECK_CHUNK]) for a in range(0, M, CHECK_CHUNK)]
+                               or [np.zeros(0, dtype=int)])
+                if np.all(np.isfinite(Q)) else np.full(M, -1, dtype=int))   # per posture: chunks = whole
     if M < 2:
         return MotionCheck((), np.zeros(0, int), np.zeros(0), branches)
     checked = ~problem.task.pass_starts()[1:M] if problem.task.n_points == M else np.ones(M - 1, bool)
