@@ -40,14 +40,28 @@ def problem_text(M: int, window: int) -> str:
     return text
 
 
-def run(M: int, window: int, max_s: float) -> dict:
+#: The solve alone (load + IPOPT in windows, no report): what issue 30's "< 1.3x" is about.
+SOLVE_CHILD = r"""
+import json, sys, time
+import nlpplan
+from nlpplan.planning.solvers import solve
+t = time.perf_counter()
+problem = nlpplan.load_problem(sys.argv[1])
+sol = solve(problem, "ipopt")
+print(json.dumps({"status": sol.status, "success": bool(sol.success), "fun_um": sol.fun * 1e6,
+                  "message": sol.message, "timings_s": sol.timings, "e2e_s": time.perf_counter() - t}))
+"""
+
+
+def run(M: int, window: int, max_s: float, solve_only: bool = False) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix=f"nlpplan_million_{M}_"))
     try:
         path = tmp / f"milling_path_{M}.toml"
         path.write_text(problem_text(M, window), encoding="utf-8")
         exe = shutil.which("nlpplan")
-        cmd = ([exe] if exe else [sys.executable, "-m", "nlpplan.cli"]) + [
-            "solve", str(path), "--method", "ipopt", "--quiet", "--out", str(tmp / "r")]
+        cmd = ([sys.executable, "-c", SOLVE_CHILD, str(path)] if solve_only else
+               ([exe] if exe else [sys.executable, "-m", "nlpplan.cli"]) + [
+                   "solve", str(path), "--method", "ipopt", "--quiet", "--out", str(tmp / "r")])
         load = os.getloadavg()
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, cwd=str(tmp), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -63,9 +77,18 @@ def run(M: int, window: int, max_s: float) -> dict:
             time.sleep(0.05)
         wall = time.perf_counter() - t0
         code = os.waitstatus_to_exitcode(status)
-        out = {"M": M, "window_points": window, "command": " ".join(["nlpplan"] + cmd[1:]), "exit_code": code,
+        out = {"M": M, "kind": "solve" if solve_only else "command", "window_points": window,
+               "command": "load_problem + solve(P, 'ipopt')" if solve_only else " ".join(["nlpplan"] + cmd[1:]),
+               "exit_code": code,
                "wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "load_start": load,
                "load_end": os.getloadavg()}
+        if solve_only:
+            text = proc.stdout.read().decode(errors="replace").strip().splitlines()
+            if code != 0 or not text:
+                out["error"] = proc.stderr.read().decode(errors="replace")[-2000:]
+            else:
+                out.update(json.loads(text[-1]))
+            return out
         summary = tmp / "r" / "summary.json"
         if not summary.is_file():
             out["error"] = proc.stderr.read().decode(errors="replace")[-2000:]
@@ -83,7 +106,8 @@ def run(M: int, window: int, max_s: float) -> dict:
 
 
 def render(data: dict) -> str:
-    rows = {r["M"]: r for r in data["runs"]}
+    rows = {r["M"]: r for r in data["runs"] if r.get("kind", "command") == "command"}
+    solves = {r["M"]: r for r in data["runs"] if r.get("kind") == "solve"}
     lines = ["## A million CL points (issue 30)", "",
              f"`python bench/windows_million.py` ({data['date']}, {data['host']}): `nlpplan solve P --method ipopt "
              f"--quiet` as a fresh child process on generated copies of `problems/milling_path_10000.toml` "
@@ -119,6 +143,22 @@ def render(data: dict) -> str:
             lines.append(f"* 1,000,000 points: peak **{gb:.2f} GB** (target ≤ 8 GB: {'met' if gb <= 8 else 'not met'}); "
                          f"time **{tq:.1f}×** the 100,000-point run (target ≤ 12×: {'met' if tq <= 12 else 'not met'}); "
                          f"its CSVs complete ({b['csv_rows']:,} rows in ipopt.csv, {b['csv_bytes'] / 2**20:.0f} MB of CSV).")
+    if solves:
+        lines += ["", "The windowed solve alone (a child process: `load_problem` + `solve(P, \"ipopt\")`, no report):", "",
+                  "| points | process (s) | warm start (s) | IPOPT solve (s) | re-check (s) | peak mem (GB) | status |",
+                  "|---|---|---|---|---|---|---|"]
+        for M in sorted(solves):
+            r = solves[M]
+            if "error" in r:
+                lines.append(f"| {M:,} | | | | | | {r['error'][-80:]} |")
+                continue
+            t = r.get("timings_s") or {}
+            lines.append(f"| {M:,} | {r['wall_s']:.0f} | {t.get('warm_start', 0):.1f} | {t.get('solve', 0):.0f} | "
+                         f"{t.get('check', 0):.1f} | {r['peak_rss_mb'] / 1024:.2f} | {r['status']} |")
+        if 100000 in solves and 200000 in solves and not ({"error"} & (set(solves[100000]) | set(solves[200000]))):
+            q = solves[200000]["peak_rss_mb"] / solves[100000]["peak_rss_mb"]
+            lines += ["", f"* The solve alone, 200,000 / 100,000 points peak memory: **{q:.2f}×** (target < 1.3: "
+                      f"{'met' if q < 1.3 else 'not met'})."]
     return "\n".join(lines) + "\n"
 
 
@@ -129,16 +169,18 @@ def main() -> None:
     ap.add_argument("--max-s", type=float, default=3600.0)
     ap.add_argument("--out", default=str(ROOT / "bench" / "windows_million.json"))
     ap.add_argument("--render", metavar="JSON")
+    ap.add_argument("--solve-only", type=int, nargs="*", default=[100000, 200000],
+                    help="points of the paths also run as the solve alone (no report)")
     args = ap.parse_args()
     if args.render:
         print(render(json.loads(Path(args.render).read_text())))
         return
     data = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.processor() or platform.machine(),
             "window_points": args.window, "runs": []}
-    for M in args.points:
-        r = run(M, args.window, args.max_s)
+    for M, solve_only in [(m, True) for m in args.solve_only] + [(m, False) for m in args.points]:
+        r = run(M, args.window, args.max_s, solve_only)
         data["runs"].append(r)
-        print(json.dumps({k: r.get(k) for k in ("M", "wall_s", "peak_rss_mb", "status", "error")}), flush=True)
+        print(json.dumps({k: r.get(k) for k in ("M", "kind", "wall_s", "peak_rss_mb", "status", "error")}), flush=True)
         Path(args.out).write_text(json.dumps(data, indent=1))
     print(render(data))
 
