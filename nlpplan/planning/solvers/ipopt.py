@@ -56,10 +56,12 @@ NLPSOL_SETUP = {"calc_lam_p": False, "no_nlp_grad": True}
 
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
               log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
-              codegen: bool = True, threads: int | None = None, retry: bool = False):
+              codegen: bool = True, threads: int | None = None, retry: bool = False, rows=None):
     """The IPOPT solver of the whole-path NLP, its bounds and the parameter vector.
 
     ``retry``: with :data:`RETRY_OPTIONS` (the second attempt after a failed first one).
+    ``rows`` ((M−1, 6) bool, fixed segment times only): the smoothness rows the NLP holds (the
+    others are left out, :func:`smoothness_rows_at_start`); None: every finite one.
 
     The NLP is assembled from per-point blocks (:mod:`.path_nlp`): f, g, ∇f, ∂g/∂q and the
     Hessian of the Lagrangian of one point, mapped over the M points (``threads`` at once), plus
@@ -71,8 +73,12 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
 
     comp = problem.compiled()
     steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
-    finite = np.isfinite(steps)
     timed = _time_terms(problem, M)
+    if rows is not None:
+        if timed is not None:
+            raise ModelError("build_nlp: a subset of the smoothness rows needs fixed segment times")
+        steps = np.where(rows, steps, np.inf)
+    finite = np.isfinite(steps)
     lbg, ubg = _constraint_bounds(comp, M, steps, timed)
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
@@ -166,6 +172,51 @@ def _constraint_bounds(comp, M: int, step: np.ndarray, timed=None):
         lbg.append(-step[finite])  # row-major (segment, joint): the order of vec(D) / the rows
         ubg.append(step[finite])
     return np.concatenate(lbg), np.concatenate(ubg)
+
+
+#: Paths of at least this many points leave out of their first NLP the smoothness rows that the
+#: warm start keeps well inside their bound (:func:`smoothness_rows_at_start`): on a dense path
+#: nearly every row is inactive, yet each is an inequality with a slack in every KKT system. The
+#: 10,000-point seed path: IPOPT 1.5 s without its 59,994 rows against 3.0 s with them, the same
+#: objective (2e-16 relative), joint angles within 2e-11 rad, every row then 2.4 mrad inside.
+LAZY_ROWS_MIN_POINTS = 2000
+#: Rows are left out only where the warm start keeps every row within this share of its bound
+#: (the seed paths: 0.07 at 1,000 and 10,000 points; where the bound binds, 0.96–1.0, and an NLP
+#: without the rows wanders off: 300 iterations); a solution is taken when every row left out
+#: holds with :data:`LAZY_ROWS_MARGIN` of its bound to spare (then it answers the NLP with every
+#: row: those rows are inactive at it).
+LAZY_ROWS_START, LAZY_ROWS_MARGIN = 0.5, 0.99
+#: Rounds that add the rows a solution used more than :data:`LAZY_ROWS_START` of, before every row;
+#: a run with rows left out stops after :data:`LAZY_ROWS_MAX_ITER` iterations (then: every row).
+LAZY_ROWS_ROUNDS, LAZY_ROWS_MAX_ITER = 3, 50
+
+
+def smoothness_rows_at_start(problem, Q0: np.ndarray):
+    """The smoothness rows of the first NLP ((M−1, 6) bool), or None: every row.
+
+    None below :data:`LAZY_ROWS_MIN_POINTS` points, with variable segment times, without finite
+    rows, or when the warm start moves more than :data:`LAZY_ROWS_START` of some row's bound;
+    otherwise no row (all False)."""
+    M = Q0.shape[0]
+    if M < LAZY_ROWS_MIN_POINTS or _time_terms(problem, M) is not None:
+        return None
+    steps = transition_bounds(problem)[:, :6]
+    finite = np.isfinite(steps)
+    if not finite.any() or not np.all(np.abs(np.diff(Q0, axis=0))[finite] <= LAZY_ROWS_START * steps[finite]):
+        return None
+    return np.zeros(steps.shape, dtype=bool)
+
+
+def smoothness_rows_to_add(problem, Q: np.ndarray, rows: np.ndarray):
+    """Rows left out of the NLP that ``Q`` (its solution) needs: None when every row left out
+    holds with :data:`LAZY_ROWS_MARGIN` of its bound to spare (``Q`` answers the whole NLP), else
+    the rows left out where ``Q`` moves more than :data:`LAZY_ROWS_START` of the bound."""
+    steps = transition_bounds(problem)[:, :6]
+    out = np.isfinite(steps) & ~rows
+    used = np.abs(np.diff(Q, axis=0))
+    if not np.any(out & ~(used <= LAZY_ROWS_MARGIN * steps)):
+        return None
+    return out & ~(used <= LAZY_ROWS_START * steps)
 
 
 def initial_segment_times(problem, Q0) -> np.ndarray:
@@ -285,27 +336,45 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         # the DP (or greedy) run here and, on knots, the interpolation to every point; a given start
         # is checked only, which is set-up ("build")
         clock.lap("build" if warm_solution is not None or initial_q is not None else "warm_start")
-        solver, lbx, ubx, lbg, ubg, p = build_nlp(
-            problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale, log_file=log_file,
-            mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads)
+        rows = smoothness_rows_at_start(problem, Q0)
+
+        def build(rows, retry=False):
+            solver, lbx, ubx, lbg, ubg, p = build_nlp(
+                problem, M, max_iter=max_iter if rows is None else min(max_iter, LAZY_ROWS_MAX_ITER), tol=tol, objective_scale=objective_scale, log_file=log_file,
+                mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads,
+                retry=retry, rows=rows)
+            lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
+            return solver, lbx, ubx, clearance_from_start(problem, Q0, lbg), ubg, p
+
+        solver, lbx, ubx, lbg, ubg, p = build(rows)
     except BaseException:
         cancel_point_blocks(problem.compiled())  # nobody will collect that compile
         raise
-    lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
-    lbg = clearance_from_start(problem, Q0, lbg)
     clock.lap("build")
     def start_vector(Q):
         return Q.ravel() if lbx.size == 6 * M else np.concatenate([Q.ravel(), initial_segment_times(problem, Q)])
 
     x, stats = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
+    extra_iterations = 0
+    # Smoothness rows left out (dense paths): rows the solution needs are added and the NLP is
+    # solved again from the same start; a failed run, or rows still missing after the rounds:
+    # every row. The first run counted below is the one with the rows it keeps.
+    for round_ in range(LAZY_ROWS_ROUNDS + 1):
+        if rows is None:
+            break
+        ok = _status(stats) in ("optimal", "feasible")
+        more = smoothness_rows_to_add(problem, x[:6 * M].reshape(M, 6), rows) if ok else rows
+        if more is None:
+            break
+        extra_iterations += _iterations(stats, max_iter) or 0
+        rows = rows | more if ok and round_ < LAZY_ROWS_ROUNDS and np.any(more & ~rows) else None
+        solver, lbx, ubx, lbg, ubg, p = build(rows)
+        x, stats = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
     first_count = _iterations(stats, max_iter)
     first_status = stats.get("return_status", "unknown")
-    extra_iterations = 0
     retried = False
     if _status(stats) not in ("optimal", "feasible", "infeasible"):  # a second attempt (RETRY_OPTIONS)
-        solver, *_ = build_nlp(problem, M, max_iter=max_iter, tol=tol, objective_scale=objective_scale,
-                               log_file=log_file, mu_init=mu_init, hessian=hessian,
-                               linear_solver=linear_solver, codegen=codegen, threads=threads, retry=True)
+        solver, *_ = build(rows, retry=True)
         x_retry, st = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
         extra_iterations += _iterations(st, max_iter) or 0
         retried = True
@@ -319,6 +388,12 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         tightened = tighten_between_points(problem, Q, lbg, ubg, lbx, ubx)
         if tightened is None:
             break
+        if rows is not None:  # the re-solves hold every smoothness row, as without rows left out
+            n_point = lbg.size - int(rows.sum())
+            rows = None
+            solver, _, _, lbg_all, ubg_all, p = build(None)
+            tightened = (np.concatenate([tightened[0][:n_point], lbg_all[n_point:]]),
+                         np.concatenate([tightened[1][:n_point], ubg_all[n_point:]]), tightened[2], tightened[3])
         lbg, ubg, lbx, ubx = tightened
         tries = []
         for start in (Q, Q0):  # from the last answer and from the warm start: the better one
@@ -340,7 +415,10 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
                     "of segments whose motion crossed them between the points)")
     count = None if first_count is None else first_count + extra_iterations
     timings = clock.timings
-    extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0}
+    extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0,
+             # smoothness rows the final NLP left out (they hold with LAZY_ROWS_MARGIN to spare)
+             "smoothness_rows_left_out": 0 if rows is None else
+             int(np.sum(np.isfinite(transition_bounds(problem)[:, :6]) & ~rows))}
     return finish(problem, "ipopt", Q, status=status, message=message, nit=count or 0,
                   nfev=int(stats.get("n_call_nlp_f", 0)) if count is not None else 0,
                   timings=timings, options=options,
