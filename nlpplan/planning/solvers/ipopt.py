@@ -4,7 +4,9 @@ Whole path: ``min Σ_k f_k(q_k)`` s.t. TCP position and cutter axis equalities p
 independent axis equations against vectors ⟂ the target axis, plus the inactive inequality that
 excludes the flipped axis), joint limits as variable bounds, ``L_a <= ε1``, ``L_b >= ε2``,
 custom bounds, and linear smoothness rows ``|q_{k+1} − q_k| <= δ ω_max Δt`` (none across a
-pass boundary where the robot may reconfigure: ``Problem.max_joint_step`` is inf there). The per-point
+pass boundary where the robot may reconfigure: ``Problem.max_joint_step`` is inf there; on a dense
+path whose warm start keeps them well inside, they are left out until a solution needs them,
+:func:`smoothness_rows_at_start`, docs/maths.md §6). The per-point
 function is the problem's compiled one, mapped over the points. Warm start: the DP (whose ties
 are broken by least motion).
 
