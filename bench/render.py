@@ -303,6 +303,7 @@ def write_md(path: Path, info, args, path_rows, dwell_rows, build_rows, core_row
     L.extend(command_section_text(extra))
     L.extend(cell_section_text(extra))
     L.extend(cell_screen_section_text(extra))
+    L.extend(million_section_text())
     # ---- dwell
     if dwell_rows:
         L.extend(dwell_section(dwell_rows, args))
@@ -684,6 +685,16 @@ def analysis_text(path_rows, dwell_rows, core_rows, slopes) -> list[str]:
 
 
 # ================================================================================================
+def million_section_text() -> list[str]:
+    """Issue 30's section, from bench/windows_million.py's own JSON (a separate, hour-long run)."""
+    data = Path(__file__).with_name("windows_million.json")
+    if not data.is_file():
+        return []
+    from .windows_million import render as render_million
+
+    return [""] + render_million(json.loads(data.read_text())).rstrip("\n").split("\n")
+
+
 # Issue 20: targets table, source digests, cold/warm cache, 2 threads vs 1, 100,000 points
 # ================================================================================================
 

@@ -40,6 +40,38 @@ def problem_text(M: int, window: int) -> str:
     return text
 
 
+def _tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (the command forks its report's planning beside the solve)."""
+    out = [pid]
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as fh:
+                for child in fh.read().split():
+                    out += _tree(int(child))
+    except OSError:
+        pass
+    return out
+
+
+def tree_memory_mb(pid: int) -> tuple[float, float, int]:
+    """(summed RSS, summed PSS, processes) of ``pid``'s process tree now, MB. PSS shares a
+    copy-on-write page between the processes that map it: the tree's real footprint."""
+    rss = pss = 0
+    n = 0
+    for p in _tree(pid):
+        try:
+            with open(f"/proc/{p}/smaps_rollup") as fh:
+                for line in fh:
+                    if line.startswith("Rss:"):
+                        rss += int(line.split()[1])
+                    elif line.startswith("Pss:"):
+                        pss += int(line.split()[1])
+            n += 1
+        except OSError:
+            pass
+    return rss / 1024.0, pss / 1024.0, n
+
+
 #: The solve alone (load + IPOPT in windows, no report): what issue 30's "< 1.3x" is about.
 SOLVE_CHILD = r"""
 import json, sys, time
@@ -66,10 +98,17 @@ def run(M: int, window: int, max_s: float, solve_only: bool = False) -> dict:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, cwd=str(tmp), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 start_new_session=True)
+        tree = {"pss_mb": 0.0, "rss_mb": 0.0, "processes": 1}
+        next_sample = 0.0
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
             if pid:
                 break
+            if time.perf_counter() >= next_sample:   # the tree's footprint, every 0.5 s
+                rss, pss, n = tree_memory_mb(proc.pid)
+                tree = {"pss_mb": max(tree["pss_mb"], pss), "rss_mb": max(tree["rss_mb"], rss),
+                        "processes": max(tree["processes"], n)}
+                next_sample = time.perf_counter() + 0.5
             if time.perf_counter() - t0 > max_s:
                 os.killpg(proc.pid, 9)
                 os.wait4(proc.pid, 0)
@@ -80,7 +119,7 @@ def run(M: int, window: int, max_s: float, solve_only: bool = False) -> dict:
         out = {"M": M, "kind": "solve" if solve_only else "command", "window_points": window,
                "command": "load_problem + solve(P, 'ipopt')" if solve_only else " ".join(["nlpplan"] + cmd[1:]),
                "exit_code": code,
-               "wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "load_start": load,
+               "wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "tree_peak": tree, "load_start": load,
                "load_end": os.getloadavg()}
         if solve_only:
             text = proc.stdout.read().decode(errors="replace").strip().splitlines()
@@ -117,7 +156,7 @@ def render(data: dict) -> str:
              f"machine is shared (2 cores, other jobs running: the load is in the table), so times are "
              f"indicative, memory much less so.", "",
              "| points | windows | process (s) | IPOPT solve (s) | re-check (s) | report (s) | peak mem (GB) | "
-             "objective (µm) | status | load start→end |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "tree peak PSS (GB) | objective (µm) | status | load start→end |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for M in sorted(rows):
         r = rows[M]
         if "error" in r:
@@ -126,8 +165,10 @@ def render(data: dict) -> str:
         t = r.get("timings_s") or {}
         rep = sum((r.get("report_timings_s") or {}).values())
         n_win = re.search(r"in (\d+) windows", r.get("message") or "")
+        tree = r.get("tree_peak") or {}
+        pss = f"{tree['pss_mb'] / 1024:.2f} ({tree['processes']} proc.)" if tree.get("pss_mb") else "–"
         lines.append(f"| {M:,} | {n_win.group(1) if n_win else '1'} | {r['wall_s']:.0f} | {t.get('solve', 0):.0f} | "
-                     f"{t.get('check', 0):.0f} | {rep:.0f} | {r['peak_rss_mb'] / 1024:.2f} | {r['fun_um']:.6f} | "
+                     f"{t.get('check', 0):.0f} | {rep:.0f} | {r['peak_rss_mb'] / 1024:.2f} | {pss} | {r['fun_um']:.6f} | "
                      f"{r['status']} | {r['load_start'][0]:.1f}→{r['load_end'][0]:.1f} |")
     lines.append("")
     if 100000 in rows and "error" not in rows[100000]:
