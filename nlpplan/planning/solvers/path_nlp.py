@@ -27,6 +27,7 @@ same assembly, same numbers (``tests/test_per_point_nlp.py``).
 
 from __future__ import annotations
 
+import functools
 import threading
 import warnings
 from dataclasses import dataclass, field
@@ -126,9 +127,11 @@ def check_codegen(codegen) -> None:
 CELL_FLAGS = ("-O1",)
 
 
+@functools.cache
 def _definition_source() -> str:
     """The source of the per-point block definitions (part of the cache key: an edit there must
-    never load a library built from the old definitions); empty where no source is shipped."""
+    never load a library built from the old definitions); empty where no source is shipped.
+    Read once per process (``inspect`` took 0.04 s of every IPOPT solve's set-up)."""
     import inspect
 
     try:
