@@ -1,8 +1,8 @@
-"""``codegen = "optimised"`` (planning/solvers/path_nlp.py): the IPOPT Hessian block compiled at
--O1 in a C file of its own, the other blocks shared with the default build.
+"""``codegen = "optimised"`` (planning/solvers/path_nlp.py): the IPOPT Hessian and constraint
+Jacobian blocks compiled at -O1 in C files of their own, the point file shared with the default.
 
-Independent truth: the default (-O0) compiled Hessian of the same problem, and IPOPT's plan
-with the default blocks; -O1 without fast-math must give the same numbers bit for bit."""
+Independent truth: the default (-O0) compiled blocks of the same problem, and IPOPT's plan with
+the default blocks; -O1 without fast-math must give the same numbers bit for bit."""
 
 import numpy as np
 import pytest
@@ -17,18 +17,18 @@ from conftest import PROBLEMS, problem_variant
 needs_compiler = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
 
 
-def test_the_optimised_layout_moves_only_the_hessian_to_its_own_file():
+def test_the_optimised_layout_moves_only_the_hessian_and_jacobian_to_files_of_their_own():
     comp = nlpplan.load_problem(PROBLEMS / "milling_path.toml").compiled()
     key, plain = path_nlp._library(comp, "exact")
     key_opt, fast = path_nlp._library(comp, "exact", True)
-    assert key == key_opt  # the Jacobian and point files are the very same libraries
-    group, flags = path_nlp.OPTIMISED_HESSIAN
-    assert fast[group] == (("pt_hess",), ("-O1",)) and flags == ("-O1",)
-    assert "nlp_hess" not in fast and plain["nlp_hess"] == (("pt_hess",), ("-O0",))
-    assert {k: v for k, v in fast.items() if k != group} == {k: v for k, v in plain.items() if k != "nlp_hess"}
-    assert list(fast)[0] == group  # the longest compile starts first
-    # limited-memory IPOPT builds no Hessian, optimised or not
-    assert path_nlp._library(comp, "limited-memory", True)[1] == path_nlp._library(comp, "limited-memory")[1]
+    assert key == key_opt  # the point file is the very same library
+    hess, jac = path_nlp.OPTIMISED_HESSIAN, path_nlp.OPTIMISED_JACOBIAN
+    assert fast[hess[0]] == (("pt_hess",), ("-O1",)) and fast[jac[0]] == (("pt_jac_g",), ("-O1",))
+    assert plain["nlp_hess"] == (("pt_hess",), ("-O0",)) and plain["nlp_jac"] == (("pt_jac_g",), ("-O0",))
+    assert "nlp_hess" not in fast and "nlp_jac" not in fast and fast["nlp_point"] == plain["nlp_point"]
+    assert list(fast) == [hess[0], jac[0], "nlp_point"]  # the longest compile starts first
+    # limited-memory IPOPT builds no Hessian
+    assert list(path_nlp._library(comp, "limited-memory", True)[1]) == [jac[0], "nlp_point"]
 
 
 @needs_compiler
@@ -40,7 +40,8 @@ def test_optimised_hessian_equals_the_default_one_bit_for_bit_and_so_does_the_pl
     assert fast is not default and fast.compiled and default.compiled
     assert fast.libraries["pt_hess"].name.startswith(path_nlp.OPTIMISED_HESSIAN[0] + "_")
     assert default.libraries["pt_hess"].name.startswith("nlp_hess_")
-    assert fast.libraries["pt_jac_g"] == default.libraries["pt_jac_g"]
+    assert fast.libraries["pt_jac_g"].name.startswith(path_nlp.OPTIMISED_JACOBIAN[0] + "_")
+    assert fast.libraries["pt_f"] == default.libraries["pt_f"]
     rng = np.random.default_rng(7)
     limits = problem.robot.joint_limits
     for k in range(problem.n_points):
@@ -49,6 +50,9 @@ def test_optimised_hessian_equals_the_default_one_bit_for_bit_and_so_does_the_pl
         a = np.array(default.functions["pt_hess"](q, comp.parameters[k], 1e6, lam))
         b = np.array(fast.functions["pt_hess"](q, comp.parameters[k], 1e6, lam))
         assert np.any(a != 0) and np.array_equal(a, b)
+        for plain_out, fast_out in zip(default.functions["pt_jac_g"](q, comp.parameters[k]),
+                                       fast.functions["pt_jac_g"](q, comp.parameters[k])):
+            assert np.any(np.array(plain_out) != 0) and np.array_equal(np.array(plain_out), np.array(fast_out))
     plain = nlpplan.solve(problem, "ipopt", codegen=True)
     optimised = nlpplan.solve(problem, "ipopt", codegen="optimised")
     assert plain.success and optimised.success

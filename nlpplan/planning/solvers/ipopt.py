@@ -273,8 +273,8 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
     to start from; its time is then reported as this run's ``warm_start`` time.
     ``codegen``: the per-point blocks as compiled C (``True``), in CasADi's virtual machine
-    (``False``), or compiled with the Hessian at -O1 (``"optimised"``: a longer one-time compile,
-    a Hessian ~3x faster per call; :data:`.path_nlp.OPTIMISED_HESSIAN`).
+    (``False``), or compiled with the Hessian and Jacobian at -O1 (``"optimised"``: a longer
+    one-time compile, a Hessian ~3x faster per call; :data:`.path_nlp.OPTIMISED_HESSIAN`).
     ``window_points`` > 0: ``solve(problem, "ipopt", ...)`` solves a longer path in windows of
     that many points overlapping by ``window_overlap`` (:mod:`.windows`, which calls this
     function once per window); this function itself always solves one NLP.

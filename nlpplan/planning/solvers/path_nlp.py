@@ -94,21 +94,23 @@ def _symbolic_blocks(point_nlp: ca.Function, clearance=None) -> dict[str, ca.Fun
 #: instructions) compiles in ~1.0–1.6 s at -O0 and runs at ~21–32 µs per point, against ~6–11 s
 #: and ~10–16 µs at -O1, -Og or -O1 with lighter register allocation (it dominates the compile;
 #: splitting its C function into parts did not make -O1 cheap: 5.7 s); the constraint Jacobian
-#: (5,900 instructions) runs at 5.8 µs per point at -O0 and 2.0 µs at -O1 for a compile of
-#: 0.3–0.5 s against 1.0 s, which ends before the Hessian's on the other core (a cold build waits
-#: no longer; a warm 10,000-point solve saves ~0.25 s of CPU over its 7 Jacobians); f, g and ∇f
-#: are small and gain from -O1.
+#: (5,900 instructions) runs at 5.8 µs per point at -O0 and 2.0 µs at -O1, but its compile grows
+#: from 0.3–0.5 s to 1.0 s on a core the cold first solve's warm start also needs, for ~0.1 s of a
+#: warm 10,000-point solve (6 Jacobians on 2 threads): kept at -O0 (``codegen = "optimised"``
+#: compiles it at -O1 too); f, g and ∇f are small and gain from -O1.
 CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
-              "nlp_jac": (("pt_jac_g",), ("-O1",)),
+              "nlp_jac": (("pt_jac_g",), ("-O0",)),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
 
 
-#: ``codegen = "optimised"``: the Hessian in a C file of its own compiled at -O1 instead
-#: (measured as above: ~10 µs a point against ~31 µs at -O0, the same numbers bit for bit, a
-#: compile of ~6–11 s against ~1.3 s). Worth it where the Hessian calls outweigh a compile that is
-#: paid once per problem structure: long paths solved again and again (a 10,000-point solve calls
-#: it 6 times: ~1.3 s of CPU saved per solve). Not the default: a cold first solve waits for it.
+#: ``codegen = "optimised"``: the Hessian and the constraint Jacobian in C files of their own
+#: compiled at -O1 instead (measured as above: Hessian ~10 µs a point against ~31 µs at -O0,
+#: Jacobian 2.0 against 5.8 µs, the same numbers bit for bit, a compile of ~6–11 s against ~1.3 s).
+#: Worth it where those calls outweigh a compile paid once per problem structure: long paths
+#: solved again and again (a 10,000-point solve calls the Hessian 5–6 times: ~1.2 s of CPU saved
+#: per solve). Not the default: a cold first solve waits for it.
 OPTIMISED_HESSIAN = ("nlp_hess_opt", ("-O1",))
+OPTIMISED_JACOBIAN = ("nlp_jac_opt", ("-O1",))
 
 #: What ``codegen`` may be: compiled (``True``), CasADi's virtual machine (``False``), or compiled
 #: with the optimised Hessian (``"optimised"``).
@@ -151,16 +153,20 @@ def _memo(codegen, hessian: str) -> tuple:
 
 def _library(comp, hessian: str, optimised: bool = False):
     """``(cache key, C file layout)`` of ``comp``'s per-point blocks (``optimised``: the Hessian
-    from :data:`OPTIMISED_HESSIAN`'s file; the other files are the same ones)."""
+    and the Jacobian from :data:`OPTIMISED_HESSIAN`'s and :data:`OPTIMISED_JACOBIAN`'s files; the
+    point file is the same one)."""
     clearance = comp.clearance_rows()
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), _definition_source(),
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), repr(OPTIMISED_JACOBIAN),
+                      _definition_source(),
                       point_loops.LOOP_C, comp.point_nlp.serialize(),
                       "" if clearance is None else clearance.key + repr(CELL_FLAGS))
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
-    if optimised and "nlp_hess" in layout:
-        del layout["nlp_hess"]
-        group, flags = OPTIMISED_HESSIAN
-        layout = {group: (("pt_hess",), flags), **layout}  # the largest first, as in CODE_FILES
+    if optimised:
+        fast = {}
+        for name, files in layout.items():  # same order: the largest first, as in CODE_FILES
+            swap = {"nlp_hess": OPTIMISED_HESSIAN, "nlp_jac": OPTIMISED_JACOBIAN}.get(name)
+            fast[swap[0] if swap else name] = (files[0], swap[1]) if swap else files
+        layout = fast
     if clearance is not None:   # the distance field's B-spline code runs 3x faster at -O1 than at -O0
         layout = {name: (fns, CELL_FLAGS) for name, (fns, _) in layout.items()}
     return key, layout
