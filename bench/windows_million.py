@@ -184,6 +184,11 @@ def render(data: dict) -> str:
             lines.append(f"* 1,000,000 points: peak **{gb:.2f} GB** (target ≤ 8 GB: {'met' if gb <= 8 else 'not met'}); "
                          f"time **{tq:.1f}×** the 100,000-point run (target ≤ 12×: {'met' if tq <= 12 else 'not met'}); "
                          f"its CSVs complete ({b['csv_rows']:,} rows in ipopt.csv, {b['csv_bytes'] / 2**20:.0f} MB of CSV).")
+    notes = [f"{r['M']:,} points: {r['tree_peak']['note']}" for r in rows.values() if (r.get("tree_peak") or {}).get("note")]
+    if data.get("source_commit"):
+        notes.append(f"The children ran commit {data['source_commit']} ({data.get('note', '')}).")
+    notes += list(data.get("notes", []))
+    lines += [f"* {n}" for n in notes]
     if solves:
         lines += ["", "The windowed solve alone (a child process: `load_problem` + `solve(P, \"ipopt\")`, no report):", "",
                   "| points | process (s) | warm start (s) | IPOPT solve (s) | re-check (s) | peak mem (GB) | status |",
