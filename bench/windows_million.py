@@ -189,6 +189,17 @@ def render(data: dict) -> str:
         notes.append(f"The children ran commit {data['source_commit']} ({data.get('note', '')}).")
     notes += list(data.get("notes", []))
     lines += [f"* {n}" for n in notes]
+    killed = Path(__file__).with_name("windows_dask_killed.json")
+    if killed.is_file():
+        k = json.loads(killed.read_text())
+        kill = (k.get("killed") or [{}])[0]
+        lines += ["", f"External Dask cluster with a worker killed (`python bench/windows_dask_killed.py --points "
+                  f"{k['points']}`, {k['date']}): a `dask scheduler` and two `dask worker` processes (one thread, no "
+                  f"nanny) started by the bench; {k['points']:,} points in {k['windows']} windows; the worker holding "
+                  f"a window was killed (SIGKILL, exit {k.get('victim_exit')}) after {kill.get('done')}/{kill.get('total')} "
+                  f"windows; the run completed ({'success' if k['success'] else 'failed'}) in {k['dask_s']:.0f} s "
+                  f"(serial {k['serial_s']:.0f} s), plan bit for bit the serial windowed plan: "
+                  f"**{'yes' if k['bit_for_bit'] else 'no'}** (max |Δq| {k['max_abs_dq_rad']:.1e} rad)."]
     if solves:
         lines += ["", "The windowed solve alone (a child process: `load_problem` + `solve(P, \"ipopt\")`, no report):", "",
                   "| points | process (s) | warm start (s) | IPOPT solve (s) | re-check (s) | peak mem (GB) | status |",
