@@ -266,7 +266,7 @@ _FORMAT = _FormatType()
               help="Also write deflection-compensated postures, CL files and the error band "
                    "(as [compensation] enabled = true in the problem file).")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Solve IPOPT's windows ([methods.ipopt] window_points, 2000 if 0) on an embedded "
+              help="Solve IPOPT's windows ([methods.ipopt] window_points, 2000 if 0 or auto) on an embedded "
                    "Dask LocalCluster of this many worker processes (docs/windows.md).")
 @click.option("--scheduler", default=None,
               help="Solve IPOPT's windows on a running Dask scheduler (tcp://HOST:PORT).")
@@ -337,7 +337,7 @@ def _windows_on_cluster(problem, workers, scheduler, say):
     from .files.windows_dask import dask_runner
 
     ipopt = problem.settings.setdefault("ipopt", {})
-    if not ipopt.get("window_points"):
+    if ipopt.get("window_points", "auto") in (0, "auto"):
         ipopt["window_points"] = CLUSTER_WINDOW_POINTS
     if problem.n_points <= ipopt["window_points"]:
         say(f"    ipopt: the path fits one window of {ipopt['window_points']} points: one NLP, no cluster")

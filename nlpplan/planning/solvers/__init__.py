@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import inspect
 
@@ -51,8 +52,26 @@ def solve(problem, method: str = "ipopt", **options):
             extra = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ModelError(f"method {method!r}: unknown option {key!r}{extra}; allowed: {', '.join(allowed)}")
     checked = check_options(method, METHODS[method], merged)
-    if method == "ipopt" and checked.get("window_points") and problem.n_points > checked["window_points"]:
-        params = {**option_defaults(solve_ipopt), **checked}   # the path in overlapping windows
-        return solve_windowed(problem, params)
+    if method == "ipopt":
+        window, why = _window_points(problem, checked)
+        if window and problem.n_points > window:
+            params = {**option_defaults(solve_ipopt), **checked, "window_points": window}
+            sol = solve_windowed(problem, params)   # the path in overlapping windows
+            if why:  # the memory chose windows: say so where the user reads the outcome
+                sol.extra["window_choice"] = why
+                sol = dataclasses.replace(sol, message=f"{sol.message} ({why})")
+            return sol
+        checked.pop("window_points", None)
     # each honours its ``threads`` (nlpplan.cores) and keeps its C compile apart (common.PhaseClock)
     return METHODS[method](problem, **checked)
+
+
+def _window_points(problem, checked: dict) -> tuple[int, str | None]:
+    """IPOPT's window size for ``problem``: the option, or for ``"auto"`` (the default) the
+    memory's choice (:func:`.window_size.auto_window_points`) with its reason."""
+    value = checked.get("window_points", "auto")
+    if value != "auto":
+        return int(value), None
+    from .window_size import auto_window_points
+
+    return auto_window_points(problem.n_points)

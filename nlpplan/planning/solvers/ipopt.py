@@ -267,7 +267,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
                 mu_init: float | None = 1e-6, hessian: str = "exact", linear_solver: str = "mumps",
                 starts: int = 3, coarse_step_deg: float = 10.0, log_file: str | None = None,
                 initial_q=None, warm_solution=None, codegen: bool = True, threads: int | None = None,
-                window_points: int = 0, window_overlap: int = WINDOW_OVERLAP):
+                window_points: int | str = "auto", window_overlap: int = WINDOW_OVERLAP):
     """Solve the posture NLP with IPOPT (path: DP warm start; dwell point: multi-start).
 
     ``warm_solution``: an already computed DP (or greedy) :class:`Solution` of the same problem
@@ -276,7 +276,8 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     (``False``), or compiled with the Hessian and Jacobian at -O1 (``"optimised"``: a longer
     one-time compile, a Hessian ~3x faster per call; :data:`.path_nlp.OPTIMISED_HESSIAN`).
     ``window_points`` > 0: ``solve(problem, "ipopt", ...)`` solves a longer path in windows of
-    that many points overlapping by ``window_overlap`` (:mod:`.windows`, which calls this
+    that many points overlapping by ``window_overlap``; ``"auto"`` (default): one NLP while it
+    fits the memory at hand, else windows (:mod:`.window_size`) (:mod:`.windows`, which calls this
     function once per window); this function itself always solves one NLP.
     """
     if warm_start == "given" and initial_q is None and warm_solution is None:

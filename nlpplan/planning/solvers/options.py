@@ -104,6 +104,12 @@ def check_option(key: str, value, default):
         return None
     if key == "codegen" and value == "optimised":  # ipopt: the Hessian compiled at -O1 (path_nlp.py)
         return value
+    if key == "window_points":  # ipopt: "auto" (one NLP while it fits the memory), 0 or n >= 2
+        if value == "auto":
+            return value
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+            raise ModelError(f'expected "auto", 0 (one NLP) or a number of points >= 2, got {value!r}')
+        return int(value)
     if isinstance(default, bool):
         if not isinstance(value, bool):
             if key == "codegen":
