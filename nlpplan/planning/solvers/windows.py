@@ -36,6 +36,12 @@ Where windows run. By default in this process, one after the other. Inside
 ``with running_windows(runner):`` they go to ``runner(problem, windows, Q0, options, on_done)``
 instead (``nlpplan.files.windows_dask``: a Dask cluster, each window a pure task of plain data).
 
+Memory. What touches the whole path runs in chunks of :data:`INTERPOLATE_CHUNK` points and gives
+the unchunked result bit for bit: the warm start's interpolation on every point
+(:func:`interpolate_knots_chunked`, a branch walk continued from the previous chunk's last
+posture), and the joined plan's re-check (``verify.CHECK_CHUNK``, ``motion.CHECK_CHUNK``). What
+stays O(M) is the plan, its table and the task (docs/windows.md § Memory).
+
 Progress: ``ipopt windows d/n, N points/s, ~T s left`` through :mod:`nlpplan.progress`.
 """
 
