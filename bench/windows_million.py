@@ -4,6 +4,7 @@ generated paths of 100,000, 200,000 and 1,000,000 points, IPOPT in windows.
     python bench/windows_million.py                      # 100k, 200k, 1M; JSON to bench/windows_million.json
     python bench/windows_million.py --points 20000 40000 --out /tmp/x.json
     python bench/windows_million.py --render bench/windows_million.json   # the benchmarks.md section
+                                    # (with bench/windows_dask_killed*.json: the killed-worker runs)
 
 Each path is ``problems/milling_path_10000.toml`` with ``points`` raised, ``knot_every`` scaled
 with M (the same 100 knots, as the 100,000-point bench of issue 20) and ``[methods.ipopt]
@@ -189,8 +190,7 @@ def render(data: dict) -> str:
         notes.append(f"The children ran commit {data['source_commit']} ({data.get('note', '')}).")
     notes += list(data.get("notes", []))
     lines += [f"* {n}" for n in notes]
-    killed = Path(__file__).with_name("windows_dask_killed.json")
-    if killed.is_file():
+    for killed in sorted(Path(__file__).parent.glob("windows_dask_killed*.json")):
         k = json.loads(killed.read_text())
         kill = (k.get("killed") or [{}])[0]
         lines += ["", f"External Dask cluster with a worker killed (`python bench/windows_dask_killed.py --points "
