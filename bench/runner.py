@@ -45,6 +45,23 @@ def _kill_group(proc) -> None:
         proc.kill()
 
 
+def wait_tier_up(env: dict, timeout_s: float = 300.0) -> float:
+    """Seconds spent waiting for the detached -O1 compile a finished child left on its code cache
+    (``nlpplan/planning/solvers/tier_up.py``): no timed run shares the cores with it, and every
+    run after the first meets the cache a user's next command meets."""
+    cache = Path(env.get("NLPPLAN_CACHE_DIR") or Path.home() / ".cache" / "nlpplan")
+    lock = cache / "tier-up.lock"
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < timeout_s:
+        try:
+            if time.time() - lock.stat().st_mtime > 1800:  # a dead child's (tier_up.STALE_LOCK_S)
+                break
+        except FileNotFoundError:
+            break
+        time.sleep(0.1)
+    return time.perf_counter() - t0
+
+
 def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rss_gb: float) -> dict:
     """Run one configuration in a fresh process; its result plus peak RSS (MB) and wall time."""
     env = dict(os.environ)
@@ -94,6 +111,7 @@ def run_child(spec: dict, *, env_extra: dict | None = None, max_s: float, max_rs
     result["process_wall_s"] = wall
     result["process_cpu_s"] = usage.ru_utime + usage.ru_stime
     result["loadavg_start"] = load0
+    result["tier_up_wait_s"] = wait_tier_up(env)
     return result
 
 
@@ -449,6 +467,7 @@ def run_command(problem: str, extra: tuple, *, max_s: float) -> dict:
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
         err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+        wait_tier_up(dict(os.environ))
         summary_path = Path(out) / "r" / "summary.json"
         if not summary_path.is_file():
             return {"error": f"exit {proc.returncode}: {err.strip().splitlines()[-1:] or ''}"}
@@ -466,8 +485,10 @@ def run_command(problem: str, extra: tuple, *, max_s: float) -> dict:
 
 
 #: What every ``nlpplan solve`` process imports before and after its methods: the command, the
-#: executed time law's library (TOPP-RA) and the plots' (matplotlib's Agg figure).
-FLOOR_IMPORTS = "import nlpplan.cli, toppra, matplotlib.figure, matplotlib.backends.backend_agg"
+#: executed time law's library (TOPP-RA, as nlpplan imports it: without pyplot) and the plots'
+#: (matplotlib's Agg figure).
+FLOOR_IMPORTS = ("import nlpplan.cli, matplotlib.figure, matplotlib.backends.backend_agg; "
+                 "from nlpplan.planning.time_law import import_toppra; import_toppra()")
 
 
 def import_floor(repeats: int) -> float:

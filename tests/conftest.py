@@ -1,9 +1,14 @@
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import nlpplan
+
+# no detached -O1 compiles after test processes (and the commands they start) end: they would
+# share the test run's two cores; tests/test_tier_up.py turns it on where it is the subject
+os.environ.setdefault("NLPPLAN_TIER_UP", "0")
 
 
 @pytest.fixture(scope="session")

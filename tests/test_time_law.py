@@ -375,3 +375,35 @@ def test_grid_velocity_limits_are_built_once_not_called_per_grid_point(monkeypat
     prob, sol = fast_path
     executed_time_law(prob, sol)
     assert len(calls) <= 4  # one probe per TOPP-RA run, never one per grid point
+
+
+def test_toppra_is_imported_without_pyplot_and_pyplot_stays_the_real_module():
+    """import_toppra (planning/time_law.py) keeps toppra's debugging-plot import of pyplot out of
+    the process; a fresh interpreter is the independent truth of what gets imported."""
+    import subprocess
+    import sys
+
+    script = """
+import sys, types
+from nlpplan.planning.time_law import import_toppra
+toppra = import_toppra()
+import toppra.algorithm.algorithm as algorithm
+assert "matplotlib.pyplot" not in sys.modules, "pyplot was imported"
+assert isinstance(algorithm.plt, types.ModuleType)
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+assert type(plt) is types.ModuleType and plt.__name__ == "matplotlib.pyplot" and hasattr(plt, "subplots")
+assert algorithm.plt.figure is plt.figure   # the stand-in answers from the real module
+assert sys.modules["matplotlib.pyplot"] is plt
+print("ok")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
+    # with pyplot imported first nothing is replaced
+    script2 = ("import sys, matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt; "
+               "from nlpplan.planning.time_law import import_toppra; import_toppra(); "
+               "import toppra.algorithm.algorithm as a; assert a.plt is plt; print('ok')")
+    done = subprocess.run([sys.executable, "-c", script2], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -30,7 +30,10 @@ The plain entry points for reports and exporters: :func:`time_law_for` (honours 
 
 from __future__ import annotations
 
+import importlib
 import math
+import sys
+import types
 import warnings
 from dataclasses import dataclass, field
 
@@ -216,7 +219,7 @@ def time_optimal_law(lengths, Q, feed, max_speed, max_acceleration, *, planned_d
         return _planned_law(lengths, feed, planned_dt, rapid,
                             fallback_reason or "planned segment times (toppra not asked for)")
     try:
-        import toppra  # noqa: F401  (a dependency of nlpplan; imported here, where it is used)
+        import_toppra()  # a dependency of nlpplan; imported here, where it is used
     except ImportError:
         message = ("toppra is not installed (a dependency of nlpplan: pip install toppra): the "
                    "executed time law falls back to the planned segment times")
@@ -261,11 +264,47 @@ class _ToppraFailed(Exception):
     pass
 
 
+class _PyplotOnFirstUse(types.ModuleType):
+    """Stands in for ``matplotlib.pyplot`` while toppra is imported (see :func:`import_toppra`):
+    the first attribute anyone asks of it imports the real module and answers from there."""
+
+    def __getattr__(self, name):
+        if sys.modules.get("matplotlib.pyplot") is self:
+            del sys.modules["matplotlib.pyplot"]
+        real = importlib.import_module("matplotlib.pyplot")
+        return getattr(real, name)
+
+
+def import_toppra():
+    """``import toppra``, without the ``matplotlib.pyplot`` it imports at module level.
+
+    toppra 0.6's ``algorithm.algorithm`` and ``parametrizer`` import pyplot only for their
+    debugging plots (``compute_feasible_sets`` plots, ``plot_parametrization``), which nlpplan
+    never calls; importing pyplot took 0.37 s of the 0.9 s ``import toppra`` costs every process
+    that computes a time law (measured with ``python -X importtime``), twice per ``nlpplan solve``
+    (the reference's and the methods' laws run in children of their own). While toppra is
+    imported, ``sys.modules["matplotlib.pyplot"]`` is a stand-in that imports the real pyplot on
+    its first use, and it is removed right after, so ``import matplotlib.pyplot`` anywhere else
+    gets the real module. Where pyplot is imported already, nothing is replaced."""
+    if sys.modules.get("toppra") is not None:  # (None: a blocked import, which raises below)
+        return sys.modules["toppra"]
+    stand_in = None
+    if "matplotlib.pyplot" not in sys.modules:
+        stand_in = _PyplotOnFirstUse("matplotlib.pyplot")
+        sys.modules["matplotlib.pyplot"] = stand_in
+    try:
+        import toppra
+    finally:
+        if stand_in is not None and sys.modules.get("matplotlib.pyplot") is stand_in:
+            del sys.modules["matplotlib.pyplot"]
+    return toppra
+
+
 def _toppra_pass(lengths, Q, feed, max_speed, max_acceleration, per_segment: int | None):
     """TOPP-RA on one pass: (times at the waypoints from 0, the trajectory); ``max_acceleration``
     None: the joint speed limits and the feed alone. ``per_segment`` None: the adaptive grid
     (:data:`GRID_START_POINTS`, refined where the sampled law exceeds a limit)."""
-    import toppra
+    toppra = import_toppra()
 
     s_way = np.concatenate([[0.0], np.cumsum(lengths)])
     X = np.column_stack([Q, s_way])  # the virtual 7th coordinate: the arc length itself

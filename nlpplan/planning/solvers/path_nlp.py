@@ -58,6 +58,7 @@ class PointBlocks:
     key: str                 # the cache key (content hash)
     libraries: dict = field(default_factory=dict)  # name -> the .so holding it and its loop (compiled)
     loops: dict = field(default_factory=dict)      # name -> PointLoop; (name, M, threads, shared) -> MappedPoints
+    optimised: bool = False  # the Hessian and Jacobian from the -O1 files (OPTIMISED_HESSIAN)
 
 
 def _symbolic_blocks(point_nlp: ca.Function, clearance=None) -> dict[str, ca.Function]:
@@ -109,8 +110,11 @@ CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
 #: Worth it where those calls outweigh a compile paid once per problem structure: long paths
 #: solved again and again (a 10,000-point solve calls the Hessian 5–6 times: ~1.2 s of CPU saved
 #: per solve). Not the default: a cold first solve waits for it.
-OPTIMISED_HESSIAN = ("nlp_hess_opt", ("-O1",))
-OPTIMISED_JACOBIAN = ("nlp_jac_opt", ("-O1",))
+OPTIMISED_HESSIAN = ("nlp_hess_opt", ("-O1", "-ffp-contract=off"))
+OPTIMISED_JACOBIAN = ("nlp_jac_opt", ("-O1", "-ffp-contract=off"))
+#: ``-ffp-contract=off``: no fused multiply-add where the target has one (aarch64; baseline
+#: x86-64 has none), so the -O1 files compute what the -O0 ones do, bit for bit, and a default
+#: solve that finds them in the cache (:func:`_tier`) plans exactly what it plans without them.
 
 #: What ``codegen`` may be: compiled (``True``), CasADi's virtual machine (``False``), or compiled
 #: with the optimised Hessian (``"optimised"``).
@@ -172,10 +176,29 @@ def _library(comp, hessian: str, optimised: bool = False):
     return key, layout
 
 
+def _tier(comp, codegen, hessian: str):
+    """The ``codegen`` a solve uses: the default (``True``) becomes ``"optimised"`` (unless
+    ``NLPPLAN_TIER_UP=0``) when the cache already holds the optimised Hessian and Jacobian of this structure (the same numbers
+    bit for bit, ~3x faster calls); otherwise the default stays, and this process leaves the
+    optimised files to be compiled after it ends (:mod:`nlpplan.planning.solvers.tier_up`)."""
+    from . import tier_up
+
+    if codegen is not True or comp.clearance_rows() is not None or not tier_up.enabled():
+        return codegen  # a cell's blocks are -O1 already; NLPPLAN_TIER_UP=0: -O0 only
+    memo = ("tier", hessian)  # decided once per problem object: its solves keep one tier
+    if memo not in comp._maps:
+        key, layout = _library(comp, hessian, True)
+        comp._maps[memo] = "optimised" if tier_up.present(layout, key) else True
+        if comp._maps[memo] is True:
+            tier_up.leave_for_later(layout, key, comp.point_nlp)
+    return comp._maps[memo]
+
+
 def start_point_blocks(comp, *, codegen=True, hessian: str = "exact") -> None:
     """Start compiling ``comp``'s per-point blocks if the cache lacks them, so the compilers run
     while the caller does other work (IPOPT: its warm start); :func:`point_blocks` collects them.
     :func:`cancel_point_blocks` stops compilers nobody will collect."""
+    codegen = _tier(comp, codegen, hessian)
     memo = _memo(codegen, hessian)
     if not codegen or memo in comp._maps or ("pending",) + memo in comp._maps:
         return
@@ -201,7 +224,10 @@ def point_blocks(comp, *, codegen=True, hessian: str = "exact") -> PointBlocks:
     ``hessian = "limited-memory"`` neither builds nor compiles the Hessian block. Progress says
     "compiling … (once)" while the compiler runs; a compile :func:`start_point_blocks` started
     is collected here, and only the time it still keeps the caller waiting counts as compile.
+    The default ``codegen = True`` loads the optimised Hessian and Jacobian where the cache holds
+    them (:func:`_tier`); :attr:`PointBlocks.optimised` says which ran.
     """
+    codegen = _tier(comp, codegen, hessian)
     memo = _memo(codegen, hessian)
     if memo in comp._maps:
         return comp._maps[memo]
@@ -231,7 +257,8 @@ def point_blocks(comp, *, codegen=True, hessian: str = "exact") -> PointBlocks:
     compiled = functions is not None
     if functions is None:
         functions = _symbolic_blocks(point_nlp, clearance)
-    blocks = PointBlocks(functions, n_g, n_p, compiled, key, libraries, loops)
+    blocks = PointBlocks(functions, n_g, n_p, compiled, key, libraries, loops,
+                         optimised=compiled and codegen == "optimised")
     comp._maps[memo] = blocks
     return blocks
 
