@@ -407,3 +407,37 @@ print("ok")
                "import toppra.algorithm.algorithm as a; assert a.plt is plt; print('ok')")
     done = subprocess.run([sys.executable, "-c", script2], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+
+
+def test_the_pass_trajectory_evaluates_as_toppra_does(fast_path):
+    """PassTrajectory (plain arrays) against toppra's own ParametrizeConstAccel evaluation of
+    the same law, positions, velocities and accelerations, inside and at the grid and knots."""
+    prob, sol = fast_path
+    lengths = np.linalg.norm(np.diff(prob.points, axis=0), axis=1)
+    feed = np.full(len(lengths), 2.0)
+    robot = prob.robot
+    _, traj = tl._toppra_pass(lengths, sol.q, feed, np.asarray(robot.max_joint_speed, float),
+                              np.asarray(robot.max_joint_acceleration, float), None)
+    mine = tl.PassTrajectory.of(traj)
+    assert mine.duration == traj.duration
+    rng = np.random.default_rng(3)
+    t = np.concatenate([np.sort(rng.uniform(0.0, traj.duration, 400)), mine.ts, [0.0, traj.duration]])
+    for order in (0, 1, 2):
+        theirs, ours = np.asarray(traj(t, order)), mine(t, order)
+        assert ours.shape == theirs.shape == (t.size, 7)
+        scale = np.max(np.abs(theirs)) + 1e-300
+        assert np.max(np.abs(ours - theirs)) <= 1e-12 * scale, order
+    assert np.allclose(mine(0.5 * traj.duration), traj(0.5 * traj.duration))   # a scalar time
+    with pytest.raises(nlpplan.ModelError, match="derivative order 3"):
+        mine(t, 3)
+    # what a forked child sends back: loading it imports neither toppra nor SciPy's splines
+    import pickle
+    import subprocess
+    import sys
+
+    data = pickle.dumps(executed_time_law(prob, sol))
+    script = ("import pickle, sys; law = pickle.loads(sys.stdin.buffer.read()); law.sample(0.01); "
+              "print(sorted(m for m in ('toppra', 'scipy.interpolate', 'matplotlib.pyplot') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", script], input=data, capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr.decode()
+    assert done.stdout.decode().strip() == "[]"

@@ -85,8 +85,8 @@ class TimeLaw:
     * ``source``: ``"toppra"`` (time-optimal law), ``"toppra_speed_only"`` (the robot states no
       joint accelerations: joint speed limits and the feed only) or ``"planned"`` (fallback);
       ``message`` says which and why.
-    * ``pieces``: per pass (split where a rapid meets a cut) ``(first point, last point, t0, trajectory)`` with the toppra
-      trajectory (callable ``traj(t, order)``, local time) — empty for the fallback.
+    * ``pieces``: per pass (split where a rapid meets a cut) ``(first point, last point, t0, trajectory)`` with the
+      pass's trajectory (:class:`PassTrajectory`, callable ``traj(t, order)``, local time) — empty for the fallback.
     """
 
     t: np.ndarray
@@ -246,7 +246,7 @@ def time_optimal_law(lengths, Q, feed, max_speed, max_acceleration, *, planned_d
                 say_once(message)
                 return _planned_law(lengths, feed, planned_dt, rapid, message)
             t[u:w + 1] = t[u] + local
-            pieces.append((int(u), int(w), float(t[u]), traj))
+            pieces.append((int(u), int(w), float(t[u]), PassTrajectory.of(traj)))
     with np.errstate(divide="ignore", invalid="ignore"):
         speed = np.where(rapid, np.nan, np.where(reorient, 0.0, lengths / np.diff(t)))
     if max_acceleration is None:
@@ -262,6 +262,71 @@ def time_optimal_law(lengths, Q, feed, max_speed, max_acceleration, *, planned_d
 
 class _ToppraFailed(Exception):
     pass
+
+
+@dataclass(frozen=True, eq=False)
+class PassTrajectory:
+    """The executed trajectory of one pass as plain arrays: toppra's ``ParametrizeConstAccel``
+    (the law) over its ``SplineInterpolator`` (the path, a SciPy cubic spline), read out.
+
+    The law: on grid interval i the path parameter has the constant acceleration ``us[i]``, so
+    ``s(t) = ss[i] + sd[i]·τ + us[i]·τ²/2``, ``ṡ = sd[i] + us[i]·τ``, τ = t − ts[i] (toppra's own
+    rule, ``ParametrizeConstAccel._eval_params``). The path: on knot interval k the cubic
+    ``x(s) = Σ_m coef[m, k]·(s − knots[k])^(3−m)`` (SciPy ``PPoly``'s layout; outside the knots
+    the end pieces continue, as SciPy extrapolates). ``x`` is (q1..q6, arc length).
+
+    Why not keep toppra's object: unpickling it imports toppra, SciPy's interpolation and
+    matplotlib's pyplot (0.95 s of every ``nlpplan solve`` whose time laws ran on a forked child,
+    measured with cProfile on the 10,000-point command), and its evaluation loops in Python per
+    sample. Same numbers: ``tests/test_time_law.py`` compares it with toppra's evaluation."""
+
+    ts: np.ndarray      # (G,) s: time at each grid point, from 0
+    ss: np.ndarray      # (G,) path parameter (arc length, m) at each grid point
+    sd: np.ndarray      # (G,) path speed ṡ at each grid point
+    us: np.ndarray      # (G−1,) path acceleration s̈ per grid interval
+    knots: np.ndarray   # (K,) the spline's breakpoints (the waypoints' arc lengths)
+    coef: np.ndarray    # (4, K−1, 7) the spline's coefficients, highest power first
+
+    @classmethod
+    def of(cls, traj) -> "PassTrajectory":
+        """Read out toppra's trajectory (its ``ParametrizeConstAccel`` over a ``SplineInterpolator``)."""
+        spline = traj._path.cspl
+        return cls(np.array(traj._ts, dtype=float), np.array(traj._ss, dtype=float),
+                   np.array(traj._velocities, dtype=float), np.array(traj._us, dtype=float),
+                   np.array(spline.x, dtype=float), np.array(spline.c, dtype=float))
+
+    @property
+    def duration(self) -> float:
+        return float(self.ts[-1] - self.ts[0])
+
+    def __call__(self, t, order: int = 0) -> np.ndarray:
+        """Position (``order`` 0), velocity (1) or acceleration (2) at local times ``t`` (N, 7)."""
+        t = np.asarray(t, dtype=float)
+        scalar = t.ndim == 0
+        t = np.atleast_1d(t)
+        i = np.clip(np.searchsorted(self.ts, t, side="right") - 1, 0, self.us.size - 1)
+        tau = t - self.ts[i]
+        s = self.ss[i] + tau * self.sd[i] + 0.5 * tau ** 2 * self.us[i]
+        if order == 0:
+            out = self._path(s, 0)
+        elif order == 1:
+            out = self._path(s, 1) * (self.sd[i] + tau * self.us[i])[:, None]
+        elif order == 2:
+            out = self._path(s, 2) * ((self.sd[i] + tau * self.us[i]) ** 2)[:, None] \
+                + self._path(s, 1) * self.us[i][:, None]
+        else:
+            raise ModelError(f"time law: derivative order {order} is not available (0, 1 or 2)")
+        return out[0] if scalar else out
+
+    def _path(self, s: np.ndarray, order: int) -> np.ndarray:
+        k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, self.knots.size - 2)
+        x = (s - self.knots[k])[:, None]
+        c3, c2, c1, c0 = self.coef[:, k, :]
+        if order == 0:
+            return ((c3 * x + c2) * x + c1) * x + c0
+        if order == 1:
+            return (3.0 * c3 * x + 2.0 * c2) * x + c1
+        return 6.0 * c3 * x + 2.0 * c2
 
 
 class _PyplotOnFirstUse(types.ModuleType):

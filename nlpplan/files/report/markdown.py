@@ -31,7 +31,7 @@ def _render(directory: Path, display: str) -> None:
         with contextlib.suppress(FileNotFoundError):
             (directory / name).unlink()
     jobs = _plot_jobs(directory, summary, frames, sweep)
-    _matplotlib_loaded()  # once, before the fork: the child inherits it
+    load_plot_libraries()  # once, before the fork: the child inherits it
     drawn = map_pair(lambda job: job(), [job for _, job in jobs])
     plots = [entry for (_, _), entries in zip(jobs, drawn) for entry in entries]
     summary["slowest_segments"] = {m: _slowest_segments(f) for m, f in frames.items()}  # not saved
@@ -86,7 +86,10 @@ def _extra_plot_files() -> tuple:
     return (compensation_files.PLOT_BAND, optimisation_map.PLOT)
 
 
-def _matplotlib_loaded() -> None:
+def load_plot_libraries() -> None:
+    """Import what the plots draw with (matplotlib's Agg figure; no pyplot): ``nlpplan solve``
+    calls it while it waits for the parts planned beside the methods, so that the import costs
+    no time of its own later."""
     from matplotlib.backends import backend_agg  # noqa: F401
     from matplotlib import figure  # noqa: F401
 
