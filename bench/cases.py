@@ -115,7 +115,8 @@ def _sol_record(sol, wall: float) -> dict:
     t = dict(sol.timings)
     return {"fun": float(sol.fun), "success": bool(sol.success), "status": sol.status, "nit": int(sol.nit),
             "nfev": int(sol.nfev), "wall": wall, "timings": {k: float(v) for k, v in t.items()},
-            "warnings": [str(w)[:200] for w in sol.warnings]}
+            "warnings": [str(w)[:200] for w in sol.warnings],
+            "optimised_blocks": bool(sol.extra.get("optimised_blocks", False))}
 
 
 def _record_ipopt_runs(ipopt_mod) -> list:

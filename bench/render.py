@@ -893,8 +893,11 @@ def cache_section_text(extra) -> list[str]:
     f = rows[0].get("file", "milling_path_10000.toml")
     L.append(f"`nlpplan.solve(load_problem(\"problems/{f}\"), \"ipopt\")` with the file's defaults, each in a fresh "
              f"process: *cold* = a fresh empty `NLPPLAN_CACHE_DIR`; *warm* = the next process on the folder the "
-             f"cold one filled. End to end = load + solve (as in § 1); process = the whole child incl. "
-             f"interpreter start and `import nlpplan`.")
+             f"cold one filled, after the -O1 Hessian and Jacobian the cold process left to a detached child "
+             f"were compiled (`planning/solvers/tier_up.py`: what a user's next command meets); *warm -O0* = "
+             f"the same folder with `NLPPLAN_TIER_UP=0` (the default -O0 files only: the compile's penalty "
+             f"alone, issue 20's comparison). End to end = load + solve (as in § 1); process = the whole child "
+             f"incl. interpreter start and `import nlpplan`.")
     L.append("")
     L.append("| cache | end to end (s) | compile (s) | build (s) | solve (s) | DP warm start (s) | process (s) | IPOPT it. | objective (µm) | peak mem (MB) | runs (s) | runs |")
     L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -907,10 +910,14 @@ def cache_section_text(extra) -> list[str]:
                  f"{fmt(r.get('solve_s'))} | {fmt(r.get('warm_start_s'))} | {fmt(r.get('process_wall_s'))} | "
                  f"{fmt(r.get('nit'))} | {r['objective_um']:.6f} | {fmt(r['peak_rss_mb'])} | {runs} | {r['repeats']} |")
     cold, warm = _find(rows, cache="cold"), _find(rows, cache="warm")
-    if _ok(cold) and _ok(warm):
+    plain = _find(rows, cache="warm -O0") or warm   # raw files before the tiered compile: warm was -O0
+    if _ok(cold) and _ok(plain) and _ok(warm):
+        used = warm.get("optimised_blocks")
+        said = "" if used is None else (" (the -O1 files ran in every warm run)" if used and all(used)
+                                         else f" (the -O1 files ran in {sum(used)} of {len(used)} warm runs)")
         L.append("")
-        L.append(f"Cold / warm = {cold['e2e_s'] / warm['e2e_s']:.2f}× (target ≤ 1.5×); warm {fmt(warm['e2e_s'])} s "
-                 f"(target ≤ 4 s; issue 30's 10,000-point warm solve end to end ≤ 2 s: "
+        L.append(f"Cold / warm -O0 = {cold['e2e_s'] / plain['e2e_s']:.2f}× (target ≤ 1.5×); warm {fmt(warm['e2e_s'])} s"
+                 f"{said} (target ≤ 4 s; issue 30's 10,000-point warm solve end to end ≤ 2 s: "
                  f"{'met' if warm['e2e_s'] <= 2.0 else 'not met'}).")
     return L
 

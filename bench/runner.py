@@ -309,22 +309,27 @@ def cache_section(args, limits, log, tmp_dirs: list) -> tuple[list[dict], str | 
     """
     M = args.cache_m
     desc = ", ".join(f"{k}={v}" for k, v in file_ipopt_settings(M).items()) or "library defaults"
-    cold, warm, filled = [], [], None
+    cold, warm_o0, warm, filled = [], [], [], None
+    # cold leaves the -O1 Hessian and Jacobian to a detached child (run_child waits for it);
+    # "warm -O0" = the same warm cache with NLPPLAN_TIER_UP=0 (issue 20's comparison: the
+    # compile's penalty alone); "warm" = what the next command meets (tiered)
+    states = (("cold", cold, {}), ("warm -O0", warm_o0, {"NLPPLAN_TIER_UP": "0"}), ("warm", warm, {}))
     for i in range(args.repeats):
         tmp = tempfile.mkdtemp(prefix="nlpplan_cache20_")
         tmp_dirs.append(tmp)
-        for state, runs in (("cold", cold), ("warm", warm)):
+        for state, runs, env in states:
             r = run_child({"kind": "path", "M": M, "method": "ipopt_default"},
-                          env_extra={"NLPPLAN_CACHE_DIR": tmp}, **limits)
+                          env_extra={"NLPPLAN_CACHE_DIR": tmp, **env}, **limits)
             runs.append(r)
             log(f"cache M={M} {state} {i + 1}/{args.repeats}: "
                 + (r.get("error") or f"e2e {r['e2e_s']:.2f} s, process {r['process_wall_s']:.2f} s"))
         if "error" not in cold[-1]:
             filled = tmp
     rows = []
-    for state, runs in (("cold", cold), ("warm", warm)):
+    for state, runs, _ in states:
         row = aggregate_path({"M": M, "label": "IPOPT", "options": f"file defaults ({desc}), {state} cache",
-                              "method": "ipopt_default", "config": f"ipopt_default_{state}"}, runs)
+                              "method": "ipopt_default", "config": f"ipopt_default_{state.replace(' ', '_')}"}, runs)
+        row["optimised_blocks"] = [bool(x.get("main", {}).get("optimised_blocks")) for x in runs if "error" not in x]
         row.update({"section": "cache", "cache": state, "file": PATH_FILES[M]})
         rows.append(row)
     return rows, filled
