@@ -438,13 +438,14 @@ def big_section(args, limits, log, cache: str) -> list[dict]:
 def _methods_time(summary: dict) -> float:
     """The methods' own time in one ``nlpplan solve`` (s): each method's total without the work
     it borrowed from another method of the same command (a ladder shared by the DP, the DP run
-    IPOPT started from)."""
+    IPOPT started from: only when IPOPT was given that solution — "dp solution given"; a DP on
+    knots of IPOPT's own, as in the 1000-point file, is IPOPT's work)."""
     methods = summary.get("methods") or {}
     total = 0.0
     for name, entry in methods.items():
         t = entry.get("timings_s") or {}
         total += float(t.get("total", 0.0)) - float(t.get("shared_ladder", 0.0))
-        if name == "ipopt" and "dp" in methods:
+        if name == "ipopt" and str((entry.get("options") or {}).get("warm_start", "")).endswith("solution given"):
             total -= float(t.get("warm_start", 0.0))
     return total
 
