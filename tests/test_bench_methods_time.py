@@ -1,7 +1,11 @@
 """bench/runner.py's methods' own time in one command: work borrowed from another method of the
 same command counts once (hand-made summaries; the rule of the command rows' ratio)."""
 
-from bench.runner import _methods_time
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # `bench` is a package of the checkout
+from bench.runner import _methods_time  # noqa: E402
 
 
 def _summary(ipopt_warm_start_option: str) -> dict:
