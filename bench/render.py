@@ -975,7 +975,8 @@ def command_section_text(extra) -> list[str]:
              "forked child while the methods ran (`planning_beside_*`: the conventional reference, its time law "
              "and the map when no DP or greedy ladder is shared; `nlpplan.beside`), not part of the wait unless "
              "`planning_waiting_beside` says so. *Imports* = a fresh interpreter that only imports "
-             "`nlpplan.cli`, `toppra` and matplotlib's Agg figure (`bench/runner.py` `FLOOR_IMPORTS`): a floor "
+             "`nlpplan.cli`, `toppra` (as nlpplan imports it, without pyplot) and matplotlib's Agg figure "
+             "(`bench/runner.py` `FLOOR_IMPORTS`): a floor "
              "under every process time. Targets: process ≤ 1.3 × methods at 1,000 and "
              "10,000 points; the 10,000-point IPOPT command ≤ 4 s.")
     L.append("")

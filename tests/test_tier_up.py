@@ -89,12 +89,25 @@ def test_a_process_that_ends_leaves_the_compile_to_a_child_that_outlives_it(fres
     script = ("import nlpplan, sys; p = nlpplan.load_problem(sys.argv[1]); "
               "from nlpplan.planning.solvers import path_nlp; path_nlp.point_blocks(p.compiled())")
     env = dict(os.environ, NLPPLAN_CACHE_DIR=str(fresh_cache), NLPPLAN_TIER_UP="1")
-    subprocess.run([sys.executable, "-c", script, str(PROBLEMS / "milling_path.toml")], env=env, check=True,
-                   timeout=300)
+    extra_read, extra_write = os.pipe()   # a pipe of the caller's beside stdout and stderr
+    try:
+        done = subprocess.run([sys.executable, "-c", script, str(PROBLEMS / "milling_path.toml")], env=env,
+                              capture_output=True, timeout=300, pass_fds=(extra_write,))
+        os.close(extra_write)
+        assert done.returncode == 0, done.stderr.decode()
+        with os.fdopen(extra_read, "rb") as pipe:
+            assert pipe.read() == b""   # EOF: the detached child holds none of the process's pipes
+    finally:
+        for fd in (extra_read, extra_write):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
     problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     _, _, names = _optimised_files(problem)
-    # the process has ended; its child holds the lock until the files are in (a -O1 Hessian
-    # takes seconds to compile, so it cannot be done already unless the files are there)
-    assert tier_up.running() or all((fresh_cache / n).exists() for n in names)
+    # the process has ended and its pipes are closed (capture_output read them to the end); its
+    # child holds the lock until the files are in (a -O1 Hessian takes seconds to compile: a
+    # child that kept the pipes would have made the reads above wait until it was done)
+    assert tier_up.running()
     assert tier_up.wait(180.0)
     assert all((fresh_cache / n).exists() for n in names)

@@ -147,11 +147,21 @@ def _detached(jobs) -> None:
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
+        # nothing of the parent's stays open (a pipe its caller reads to the end, a socket): a
+        # forked child keeps every descriptor, close-on-exec or not
+        os.closerange(3, _max_fd())
         _compile(jobs)
     except BaseException:  # noqa: BLE001 - nobody listens; the next solve tries again
         pass
     finally:
         lock_path().unlink(missing_ok=True)
+
+
+def _max_fd() -> int:
+    try:
+        return int(os.sysconf("SC_OPEN_MAX"))
+    except (ValueError, OSError):
+        return 4096
 
 
 def _compile(jobs) -> None:
