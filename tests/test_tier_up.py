@@ -111,3 +111,16 @@ def test_a_process_that_ends_leaves_the_compile_to_a_child_that_outlives_it(fres
     assert tier_up.running()
     assert tier_up.wait(180.0)
     assert all((fresh_cache / n).exists() for n in names)
+
+
+def test_a_cache_folder_nobody_may_write_to_starts_nothing_and_says_nothing(fresh_cache, monkeypatch):
+    problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
+    path_nlp.point_blocks(problem.compiled())
+    assert tier_up._later
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tier_up.os, "open", refused)   # the lock file cannot be created
+    assert tier_up.start() is None                      # at exit: no traceback, no child
+    assert not tier_up.lock_path().exists()

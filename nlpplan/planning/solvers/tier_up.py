@@ -94,7 +94,10 @@ def start(*, detach: bool = True) -> int | None:
     _later.clear()
     if not jobs or not enabled() or (detach and _foreign_threads()):
         return None
-    if not _take_lock():
+    try:
+        if not _take_lock():
+            return None
+    except OSError:  # a cache folder nobody may write to: nothing to compile into
         return None
     if not detach:
         try:
@@ -102,8 +105,12 @@ def start(*, detach: bool = True) -> int | None:
         finally:
             lock_path().unlink(missing_ok=True)
         return os.getpid()
-    read, write = os.pipe()
-    pid = os.fork()
+    try:
+        read, write = os.pipe()
+        pid = os.fork()
+    except OSError:  # out of processes: the next solve runs at -O0 again and tries again
+        lock_path().unlink(missing_ok=True)
+        return None
     if pid:  # the first child forks the compiler's process and ends at once
         os.close(write)
         with os.fdopen(read, "rb") as pipe:
