@@ -46,19 +46,14 @@ def _kill_group(proc) -> None:
 
 
 def wait_tier_up(env: dict, timeout_s: float = 300.0) -> float:
-    """Seconds spent waiting for the detached -O1 compile a finished child left on its code cache
-    (``nlpplan/planning/solvers/tier_up.py``): no timed run shares the cores with it, and every
-    run after the first meets the cache a user's next command meets."""
+    """Seconds spent waiting for the -O1 compile a finished child left to a process of its own
+    on its code cache (``nlpplan/planning/solvers/tier_up.py``): no timed run shares the cores
+    with it, and every run after the first meets the cache a user's next command meets."""
+    from nlpplan.planning.solvers import tier_up
+
     cache = Path(env.get("NLPPLAN_CACHE_DIR") or Path.home() / ".cache" / "nlpplan")
-    lock = cache / "tier-up.lock"
     t0 = time.perf_counter()
-    while time.perf_counter() - t0 < timeout_s:
-        try:
-            if time.time() - lock.stat().st_mtime > 1800:  # a dead child's (tier_up.STALE_LOCK_S)
-                break
-        except FileNotFoundError:
-            break
-        time.sleep(0.1)
+    tier_up.wait(timeout_s, folder=cache)
     return time.perf_counter() - t0
 
 

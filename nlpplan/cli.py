@@ -477,11 +477,11 @@ def _finish_solve(problem, problem_file, methods, runs, interrupted, out, kept, 
         sys.exit(EXIT_FAILED)
     text = Path(problem_file).read_text(encoding="utf-8")
     exports = recorded_exports(out)  # robot programs exported into the folder: rewritten below
-    if beside is not None or laws:  # the plots' libraries load while the children finish
-        from .files.report.markdown import load_plot_libraries
-
-        load_plot_libraries()
     try:
+        if beside is not None or laws:  # the plots' libraries load while the children finish
+            from .files.report.markdown import load_plot_libraries
+
+            load_plot_libraries()
         # everything the report needs, planned once (the conventional reference, time laws, map,
         # compensation), then written
         outcome = plan_outcome(problem, runs, compensate=compensate and interrupted is None,

@@ -26,7 +26,8 @@ def test_the_optimised_layout_moves_only_the_hessian_and_jacobian_to_files_of_th
     # -O1 without contracting a*b+c into one rounding (an FMA): the -O0 files' numbers exactly
     exact = ("-O1", "-ffp-contract=off")
     assert fast[hess[0]] == (("pt_hess",), exact) and fast[jac[0]] == (("pt_jac_g",), exact)
-    assert plain["nlp_hess"] == (("pt_hess",), ("-O0",)) and plain["nlp_jac"] == (("pt_jac_g",), ("-O0",))
+    plain_flags = ("-O0", "-ffp-contract=off")
+    assert plain["nlp_hess"] == (("pt_hess",), plain_flags) and plain["nlp_jac"] == (("pt_jac_g",), plain_flags)
     assert "nlp_hess" not in fast and "nlp_jac" not in fast and fast["nlp_point"] == plain["nlp_point"]
     assert list(fast) == [hess[0], jac[0], "nlp_point"]  # the longest compile starts first
     # limited-memory IPOPT builds no Hessian

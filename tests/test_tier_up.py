@@ -26,8 +26,12 @@ def fresh_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("NLPPLAN_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("NLPPLAN_TIER_UP", "1")
     tier_up._later.clear()
+    tier_up._children.clear()
     yield tmp_path / "cache"
     tier_up._later.clear()
+    for child in tier_up._children:   # no child left compiling into a folder pytest removes
+        child.wait(timeout=300)
+    tier_up._children.clear()
 
 
 def _optimised_files(problem):
@@ -41,12 +45,13 @@ def test_a_default_solve_leaves_the_optimised_files_to_a_detached_child_and_the_
     assert first.success and first.extra["optimised_blocks"] is False
     key, layout, names = _optimised_files(problem)
     assert not any((fresh_cache / n).exists() for n in names)
-    assert list(tier_up._later) == [key]                     # noted for the end of the process
+    assert list(tier_up._later) == [(key, tuple(layout))]    # noted for the end of the process
     pid = tier_up.start()                                    # what the process does at exit
     assert pid is not None and pid != os.getpid()
     assert tier_up.start() is None                           # nothing left to do (noted once)
     assert tier_up.wait(180.0)
-    assert all((fresh_cache / n).exists() for n in names) and not tier_up.lock_path().exists()
+    assert all((fresh_cache / n).exists() for n in names) and not tier_up.running()
+    assert not list(fresh_cache.glob("tier-up-*.jobs")) and not list(fresh_cache.glob("tmp*"))  # nothing left behind
     again = nlpplan.load_problem(PROBLEMS / "milling_path.toml")  # a new process would load it anew
     second = nlpplan.solve(again, "ipopt")
     assert second.extra["optimised_blocks"] is True
@@ -68,21 +73,25 @@ def test_tier_up_off_keeps_the_default_files_and_notes_nothing(fresh_cache, monk
     assert not tier_up._later and tier_up.start() is None
 
 
-def test_one_child_per_cache_a_held_lock_skips_and_a_stale_one_does_not(fresh_cache):
+def test_one_child_per_cache_a_held_lock_skips_and_a_released_one_does_not(fresh_cache):
+    import fcntl
+
     problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     path_nlp.point_blocks(problem.compiled())
     key, layout, names = _optimised_files(problem)
-    assert key in tier_up._later
-    lock = tier_up.lock_path()
-    lock.write_text("12345")
-    assert tier_up.running() and tier_up.start() is None     # another process's child compiles
-    assert not any((fresh_cache / n).exists() for n in names)
-    tier_up._later[key] = (layout, problem.compiled().point_nlp)
-    old = lock.stat().st_mtime - tier_up.STALE_LOCK_S - 10
-    os.utime(lock, (old, old))
-    assert not tier_up.running()
-    assert tier_up.start(detach=False) == os.getpid()         # a dead child's lock does not block
-    assert all((fresh_cache / n).exists() for n in names) and not lock.exists()
+    assert (key, tuple(layout)) in tier_up._later
+    fresh_cache.mkdir(parents=True, exist_ok=True)
+    holder = os.open(tier_up.lock_path(), os.O_CREAT | os.O_RDWR)   # another process's child, as the kernel sees it
+    try:
+        fcntl.flock(holder, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert tier_up.running() and tier_up.start() is None   # it compiles: this one leaves it be
+        assert not any((fresh_cache / n).exists() for n in names)
+    finally:
+        os.close(holder)                                    # it ended (however: the kernel drops the lock)
+    assert tier_up.lock_path().exists() and not tier_up.running()   # a lock file nobody holds blocks nothing
+    tier_up._later[(key, tuple(layout))] = (layout, problem.compiled().point_nlp)
+    assert tier_up.start(detach=False) == os.getpid()
+    assert all((fresh_cache / n).exists() for n in names) and not tier_up.running()
 
 
 def test_a_process_that_ends_leaves_the_compile_to_a_child_that_outlives_it(fresh_cache):
@@ -123,4 +132,5 @@ def test_a_cache_folder_nobody_may_write_to_starts_nothing_and_says_nothing(fres
 
     monkeypatch.setattr(tier_up.os, "open", refused)   # the lock file cannot be created
     assert tier_up.start() is None                      # at exit: no traceback, no child
-    assert not tier_up.lock_path().exists()
+    monkeypatch.undo()
+    assert not tier_up.lock_path().exists() and not tier_up._children

@@ -425,9 +425,8 @@ def test_the_pass_trajectory_evaluates_as_toppra_does(fast_path):
     for order in (0, 1, 2):
         theirs, ours = np.asarray(traj(t, order)), mine(t, order)
         assert ours.shape == theirs.shape == (t.size, 7)
-        scale = np.max(np.abs(theirs)) + 1e-300
-        assert np.max(np.abs(ours - theirs)) <= 1e-12 * scale, order
-    assert np.allclose(mine(0.5 * traj.duration), traj(0.5 * traj.duration))   # a scalar time
+        assert np.any(theirs != 0) and np.array_equal(ours, theirs), order   # bit for bit
+    assert np.array_equal(mine(0.5 * traj.duration), traj(0.5 * traj.duration))   # a scalar time
     with pytest.raises(nlpplan.ModelError, match="derivative order 3"):
         mine(t, 3)
     # what a forked child sends back: loading it imports neither toppra nor SciPy's splines

@@ -278,7 +278,9 @@ class PassTrajectory:
     Why not keep toppra's object: unpickling it imports toppra, SciPy's interpolation and
     matplotlib's pyplot (0.95 s of every ``nlpplan solve`` whose time laws ran on a forked child,
     measured with cProfile on the 10,000-point command), and its evaluation loops in Python per
-    sample. Same numbers: ``tests/test_time_law.py`` compares it with toppra's evaluation."""
+    sample. Same numbers bit for bit (``tests/test_time_law.py`` compares it with toppra's
+    evaluation) at local times in [0, duration]; before 0 toppra would take its last grid
+    interval, this class the first (nlpplan samples only inside)."""
 
     ts: np.ndarray      # (G,) s: time at each grid point, from 0
     ss: np.ndarray      # (G,) path parameter (arc length, m) at each grid point
@@ -319,14 +321,20 @@ class PassTrajectory:
         return out[0] if scalar else out
 
     def _path(self, s: np.ndarray, order: int) -> np.ndarray:
+        """The spline as toppra evaluates it, operation for operation (so bit for bit): its
+        ``cspl``, ``cspld = cspl.derivative()`` and ``cspldd``, each a SciPy ``PPoly`` summed
+        term by term in rising powers (``scipy.interpolate._ppoly.evaluate``: Σ c_m·(x^m)), the
+        derivatives' coefficients scaled as ``PPoly.derivative`` scales them (3·c3, 2·c2; then
+        (3·c3)·2)."""
         k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, self.knots.size - 2)
         x = (s - self.knots[k])[:, None]
         c3, c2, c1, c0 = self.coef[:, k, :]
+        x2 = x * x
         if order == 0:
-            return ((c3 * x + c2) * x + c1) * x + c0
+            return ((c0 + c1 * x) + c2 * x2) + c3 * (x2 * x)
         if order == 1:
-            return (3.0 * c3 * x + 2.0 * c2) * x + c1
-        return 6.0 * c3 * x + 2.0 * c2
+            return (c1 + (c2 * 2.0) * x) + (c3 * 3.0) * x2
+        return c2 * 2.0 + ((c3 * 3.0) * 2.0) * x
 
 
 class _PyplotOnFirstUse(types.ModuleType):

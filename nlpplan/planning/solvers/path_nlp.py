@@ -40,6 +40,7 @@ from ...cores import resolve_threads
 from ...errors import ModelError
 from ...model import point_loops
 from ...model.codegen import cache_dir, content_key
+from .block_functions import symbolic_blocks as _symbolic_blocks
 
 #: Bump when the per-point functions' definition changes (part of the cache key).
 BLOCKS_VERSION = "pt-blocks-3"
@@ -61,35 +62,6 @@ class PointBlocks:
     optimised: bool = False  # the Hessian and Jacobian from the -O1 files (OPTIMISED_HESSIAN)
 
 
-def _symbolic_blocks(point_nlp: ca.Function, clearance=None) -> dict[str, ca.Function]:
-    """The per-point functions as CasADi functions (built from ``point_nlp``'s expressions).
-
-    ``clearance``: a problem's :class:`~nlpplan.cell.sdf.ClearanceRows`, appended to g; their
-    Jacobian and Hessian are its written-out ones (no AD through the distance field's calls)."""
-    q, p = point_nlp.sx_in()
-    f, g = point_nlp(q, p)
-    n_g = int(g.numel())
-    n_c = 0 if clearance is None else clearance.count
-    sigma, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", n_g + n_c)
-    hess, _ = ca.hessian(sigma * f + ca.dot(lam[:n_g], g), q)
-    jac = ca.jacobian(g, q)
-    g_value, g_jac, g_jac_value = g, jac, g
-    if n_c:
-        r0, _, _ = clearance.expressions(q, 0)
-        r1, J1, _ = clearance.expressions(q, 1)
-        r2, _, hess_c = clearance.expressions(q, 2)
-        g_value, g_jac_value, g_jac = ca.vertcat(g, r0), ca.vertcat(g, r1), ca.vertcat(jac, J1)
-        hess = hess + hess_c(lam[n_g:])
-    pt_f = ca.Function("pt_f", [q, p], [f], ["q", "p"], ["f"])
-    pt_g = ca.Function("pt_g", [q, p], [g_value], ["q", "p"], ["g"])
-    functions = [pt_f, pt_g,
-                 ca.Function("pt_grad_f", [q, p], [f, ca.gradient(f, q)], ["q", "p"], ["f", "grad"]),
-                 ca.Function("pt_jac_g", [q, p], [g_jac_value, g_jac], ["q", "p"], ["g", "jac"]),
-                 ca.Function("pt_hess", [q, p, sigma, lam], [ca.triu(hess)], ["q", "p", "sigma", "lam"],
-                             ["hess"])]
-    return {fn.name(): fn for fn in functions}
-
-
 #: What goes into which C file, at which optimisation level (compiled concurrently). Measured
 #: on the seed path's problem (2-core VM, gcc 12, L_b in joint frame 3): the Hessian (29,500
 #: instructions) compiles in ~1.0–1.6 s at -O0 and runs at ~21–32 µs per point, against ~6–11 s
@@ -99,8 +71,8 @@ def _symbolic_blocks(point_nlp: ca.Function, clearance=None) -> dict[str, ca.Fun
 #: from 0.3–0.5 s to 1.0 s on a core the cold first solve's warm start also needs, for ~0.1 s of a
 #: warm 10,000-point solve (6 Jacobians on 2 threads): kept at -O0 (``codegen = "optimised"``
 #: compiles it at -O1 too); f, g and ∇f are small and gain from -O1.
-CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
-              "nlp_jac": (("pt_jac_g",), ("-O0",)),
+CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0", "-ffp-contract=off")),
+              "nlp_jac": (("pt_jac_g",), ("-O0", "-ffp-contract=off")),
               "nlp_point": (("pt_f", "pt_g", "pt_grad_f"), ("-O1",))}
 
 
@@ -112,9 +84,10 @@ CODE_FILES = {"nlp_hess": (("pt_hess",), ("-O0",)),
 #: per solve). Not the default: a cold first solve waits for it.
 OPTIMISED_HESSIAN = ("nlp_hess_opt", ("-O1", "-ffp-contract=off"))
 OPTIMISED_JACOBIAN = ("nlp_jac_opt", ("-O1", "-ffp-contract=off"))
-#: ``-ffp-contract=off``: no fused multiply-add where the target has one (aarch64; baseline
-#: x86-64 has none), so the -O1 files compute what the -O0 ones do, bit for bit, and a default
-#: solve that finds them in the cache (:func:`_tier`) plans exactly what it plans without them.
+#: ``-ffp-contract=off`` in both tiers' Hessian and Jacobian files: no fused multiply-add where
+#: the target has one (aarch64; baseline x86-64 has none; clang contracts even at -O0), so the
+#: -O1 files compute what the -O0 ones do, bit for bit, and a default solve that finds them in
+#: the cache (:func:`_tier`) plans exactly what it plans without them.
 
 #: What ``codegen`` may be: compiled (``True``), CasADi's virtual machine (``False``), or compiled
 #: with the optimised Hessian (``"optimised"``).
