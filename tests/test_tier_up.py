@@ -130,7 +130,7 @@ def test_a_cache_folder_nobody_may_write_to_starts_nothing_and_says_nothing(fres
     def refused(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
+    lock = tier_up.lock_path()                          # in the fresh cache folder
     monkeypatch.setattr(tier_up.os, "open", refused)   # the lock file cannot be created
     assert tier_up.start() is None                      # at exit: no traceback, no child
-    monkeypatch.undo()
-    assert not tier_up.lock_path().exists() and not tier_up._children
+    assert not lock.exists() and not tier_up._children
