@@ -893,7 +893,7 @@ def cache_section_text(extra) -> list[str]:
     f = rows[0].get("file", "milling_path_10000.toml")
     L.append(f"`nlpplan.solve(load_problem(\"problems/{f}\"), \"ipopt\")` with the file's defaults, each in a fresh "
              f"process: *cold* = a fresh empty `NLPPLAN_CACHE_DIR`; *warm* = the next process on the folder the "
-             f"cold one filled, after the -O1 Hessian and Jacobian the cold process left to a detached child "
+             f"cold one filled, after the -O1 Hessian and Jacobian the cold process left to a process of its own "
              f"were compiled (`planning/solvers/tier_up.py`: what a user's next command meets); *warm -O0* = "
              f"the same folder with `NLPPLAN_TIER_UP=0` (the default -O0 files only: the compile's penalty "
              f"alone, issue 20's comparison). End to end = load + solve (as in § 1); process = the whole child "

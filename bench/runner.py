@@ -51,9 +51,8 @@ def wait_tier_up(env: dict, timeout_s: float = 300.0) -> float:
     with it, and every run after the first meets the cache a user's next command meets."""
     from nlpplan.planning.solvers import tier_up
 
-    cache = Path(env.get("NLPPLAN_CACHE_DIR") or Path.home() / ".cache" / "nlpplan")
-    t0 = time.perf_counter()
-    tier_up.wait(timeout_s, folder=cache)
+    t0 = time.perf_counter()   # the child's folder; without one, the default it shares with this process
+    tier_up.wait(timeout_s, folder=env.get("NLPPLAN_CACHE_DIR") or None)
     return time.perf_counter() - t0
 
 
@@ -305,7 +304,7 @@ def cache_section(args, limits, log, tmp_dirs: list) -> tuple[list[dict], str | 
     M = args.cache_m
     desc = ", ".join(f"{k}={v}" for k, v in file_ipopt_settings(M).items()) or "library defaults"
     cold, warm_o0, warm, filled = [], [], [], None
-    # cold leaves the -O1 Hessian and Jacobian to a detached child (run_child waits for it);
+    # cold leaves the -O1 Hessian and Jacobian to a process of its own (run_child waits for it);
     # "warm -O0" = the same warm cache with NLPPLAN_TIER_UP=0 (issue 20's comparison: the
     # compile's penalty alone); "warm" = what the next command meets (tiered)
     states = (("cold", cold, {}), ("warm -O0", warm_o0, {"NLPPLAN_TIER_UP": "0"}), ("warm", warm, {}))

@@ -53,6 +53,11 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "nlpplan"
 
 
+def library_path(group: str, key: str, folder: Path | None = None) -> Path:
+    """The cached shared library of one C file group under ``key`` (in ``folder``, default :func:`cache_dir`)."""
+    return Path(folder or cache_dir()) / f"{group}_{key}.so"
+
+
 def _say_once(message: str) -> None:
     global _warned
     if not _warned:
@@ -119,7 +124,7 @@ class PendingLibrary:
                           "machine (correct, but several times slower); install gcc or set CC")
             return
         self.folder = cache_dir()
-        self.libs = {group: self.folder / f"{group}_{key}.so" for group in layout}
+        self.libs = {group: library_path(group, key, self.folder) for group in layout}
         self.missing = [group for group, lib in self.libs.items() if not lib.exists()]
         if not self.missing:
             return

@@ -423,7 +423,7 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
              "smoothness_rows_left_out": 0 if rows is None else
              int(np.sum(np.isfinite(transition_bounds(problem)[:, :6]) & ~rows)),
              # the Hessian and Jacobian ran from the -O1 files (same numbers; path_nlp._tier)
-             "optimised_blocks": bool(getattr(getattr(solver, "nlpplan_point_blocks", None), "optimised", False))}
+             "optimised_blocks": solver.nlpplan_point_blocks.optimised}
     return finish(problem, "ipopt", Q, status=status, message=message, nit=count or 0,
                   nfev=int(stats.get("n_call_nlp_f", 0)) if count is not None else 0,
                   timings=timings, options=options,

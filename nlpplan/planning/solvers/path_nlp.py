@@ -133,10 +133,12 @@ def _library(comp, hessian: str, optimised: bool = False):
     and the Jacobian from :data:`OPTIMISED_HESSIAN`'s and :data:`OPTIMISED_JACOBIAN`'s files; the
     point file is the same one)."""
     clearance = comp.clearance_rows()
-    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), repr(OPTIMISED_JACOBIAN),
-                      _definition_source(),
-                      point_loops.LOOP_C, comp.point_nlp.serialize(),
-                      "" if clearance is None else clearance.key + repr(CELL_FLAGS))
+    key = comp._maps.get(("blocks_key",))   # one serialisation and hash per problem object
+    if key is None:
+        key = comp._maps[("blocks_key",)] = content_key(
+            BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), repr(OPTIMISED_JACOBIAN),
+            _definition_source(), point_loops.LOOP_C, comp.point_nlp.serialize(),
+            "" if clearance is None else clearance.key + repr(CELL_FLAGS))
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
     if optimised:
         fast = {}
@@ -151,9 +153,10 @@ def _library(comp, hessian: str, optimised: bool = False):
 
 def _tier(comp, codegen, hessian: str):
     """The ``codegen`` a solve uses: the default (``True``) becomes ``"optimised"`` (unless
-    ``NLPPLAN_TIER_UP=0``) when the cache already holds the optimised Hessian and Jacobian of this structure (the same numbers
-    bit for bit, ~3x faster calls); otherwise the default stays, and this process leaves the
-    optimised files to be compiled after it ends (:mod:`nlpplan.planning.solvers.tier_up`)."""
+    ``NLPPLAN_TIER_UP=0``) when the cache already holds the optimised Hessian and Jacobian of
+    this structure (the same numbers bit for bit, ~3x faster calls); otherwise the default
+    stays, and this process leaves the optimised files to be compiled after it ends
+    (:mod:`nlpplan.planning.solvers.tier_up`)."""
     from . import tier_up
 
     if codegen is not True or comp.clearance_rows() is not None or not tier_up.enabled():

@@ -51,10 +51,9 @@ def enabled() -> bool:
 
 def present(layout, key: str) -> bool:
     """True when every library of ``layout`` under ``key`` is in the cache."""
-    from ...model.codegen import cache_dir, compiler
+    from ...model.codegen import compiler, library_path
 
-    folder = cache_dir()
-    return compiler() is not None and all((folder / f"{group}_{key}.so").exists() for group in layout)
+    return compiler() is not None and all(library_path(group, key).exists() for group in layout)
 
 
 def leave_for_later(layout, key: str, point_nlp) -> None:
