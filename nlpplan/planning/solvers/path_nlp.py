@@ -133,12 +133,10 @@ def _library(comp, hessian: str, optimised: bool = False):
     and the Jacobian from :data:`OPTIMISED_HESSIAN`'s and :data:`OPTIMISED_JACOBIAN`'s files; the
     point file is the same one)."""
     clearance = comp.clearance_rows()
-    key = comp._maps.get(("blocks_key",))   # one serialisation and hash per problem object
-    if key is None:
-        key = comp._maps[("blocks_key",)] = content_key(
-            BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), repr(OPTIMISED_JACOBIAN),
-            _definition_source(), point_loops.LOOP_C, comp.point_nlp.serialize(),
-            "" if clearance is None else clearance.key + repr(CELL_FLAGS))
+    key = content_key(BLOCKS_VERSION, repr(CODE_FILES), repr(OPTIMISED_HESSIAN), repr(OPTIMISED_JACOBIAN),
+                      _definition_source(),
+                      point_loops.LOOP_C, comp.point_nlp.serialize(),
+                      "" if clearance is None else clearance.key + repr(CELL_FLAGS))
     layout = {name: files for name, files in CODE_FILES.items() if hessian == "exact" or name != "nlp_hess"}
     if optimised:
         fast = {}
