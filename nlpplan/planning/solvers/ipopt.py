@@ -47,13 +47,28 @@ _STATUS = {"Solve_Succeeded": "optimal", "Solved_To_Acceptable_Level": "feasible
 #: CasADi builds a derivative of f and g at set-up (its "nlp_grad", for the multipliers of the
 #: parameters, which nlpplan does not ask for: ``calc_lam_p``): 0.25 s at 10,000 points, and the
 #: compiled f and g would have to claim a derivative they do not have.
+NLPSOL_SETUP = {"calc_lam_p": False, "no_nlp_grad": True}
 #: The IPOPT options of the second attempt when the first ends without a solution
 #: (max_iterations, solver_failed): the warm start is not pushed off its bounds (a DP posture
 #: at a joint limit, L_a unbounded, otherwise starts ~10 mm off the path and IPOPT ends in its
 #: restoration phase) and the barrier parameter adapts. On a plain file's real APT path
 #: (tests/data/apt/tilt_support.apt) the first attempt spends 300 iterations, the second 11.
+#: The second attempt also goes back to MUMPS' own scaling (:data:`FAST_MUMPS_OPTIONS` turns it off).
 RETRY_OPTIONS = {"ipopt.bound_push": 1e-10, "ipopt.bound_frac": 1e-10, "ipopt.mu_strategy": "adaptive"}
-NLPSOL_SETUP = {"calc_lam_p": False, "no_nlp_grad": True}
+RETRY_MUMPS_OPTIONS = {"ipopt.mumps_scaling": 77, "ipopt.mumps_permuting_scaling": 7}
+#: MUMPS options of the first attempt: no scaling of the KKT matrix (``mumps_scaling = 0``) and
+#: no permutation to a zero-free diagonal (``mumps_permuting_scaling = 0``), both computed anew
+#: for every factorisation. The posture NLP's entries are in rad, m and unit vectors and its
+#: objective is scaled (``objective_scale``). The 10,000-point seed path: IPOPT 1.43 → 1.16 s
+#: (median of 5 solves in one process), the same 5 iterations and objective (298978.534979040
+#: µm); every shipped problem the same objective to the printed 1e-9 µm (the same iterations but
+#: cam_drilled_block 36 → 34 and milling_custom_constraint 295 → 331, re-solves included).
+#: (Starting the multipliers at zero, ``constr_mult_init_max = 0``, would save one more
+#: factorisation, 0.1 s, but from a ±2π-twin start on the 5-point path IPOPT then ends
+#: "infeasible" instead of converging: tests/test_motion.py.)
+#: A first attempt that ends without a solution is repeated with MUMPS' defaults
+#: (:data:`RETRY_MUMPS_OPTIONS`).
+FAST_MUMPS_OPTIONS = {"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0}
 
 
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
@@ -90,10 +105,13 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
         # AMD ordering: MUMPS' automatic choice spent 2.9 s of 7.4 s (CPU) in the symbolic
         # factorisation of the 10,000-point KKT system, AMD 0.13 s, same iterates (bench/).
         opts["ipopt.mumps_pivot_order"] = 0
+        opts.update(FAST_MUMPS_OPTIONS)
     if mu_init is not None:
         opts["ipopt.mu_init"] = mu_init
     if retry:
         opts.update(RETRY_OPTIONS)
+        if linear_solver == "mumps":
+            opts.update(RETRY_MUMPS_OPTIONS)
     if log_file:
         opts["ipopt.output_file"] = log_file
         opts["ipopt.file_print_level"] = 5
