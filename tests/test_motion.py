@@ -362,3 +362,28 @@ def test_newton_tracking_without_a_closed_form():
     motion = check_motion(_two_point_problem(odd.with_tool(nlpplan.Tool.from_matrix(np.eye(4), axis="z")),
                                              [q, qb]), np.array([q, qb]))
     assert motion.ok and motion.branches.tolist() == [-1, -1]
+
+
+def test_the_last_sample_reuses_the_end_postures_ik_with_the_same_numbers(shipped):
+    """The re-check computes each planned posture's pose and closed-form IK once and the last
+    sample of a move (at the end pose itself) reuses that IK: the replay is the one that
+    interpolates and solves every sample itself, bit for bit, failures included."""
+    from nlpplan.model.ik import posture_branches
+    from nlpplan.planning.motion import interpolate_poses, replay_moves
+
+    problem, runs = shipped["milling_path"]
+    rng = np.random.default_rng(11)
+    QA = np.repeat(runs["dp"].q[:-1], 6, axis=0)
+    QB = np.repeat(runs["dp"].q[1:], 6, axis=0) + rng.normal(0.0, 0.05, (QA.shape[0], 6))
+    QB[::5, 5] += 2 * math.pi                           # some arrive at a twin: arrival failures
+    seg = np.repeat(np.arange(problem.n_points - 1), 6)
+    times = np.asarray(problem.task.segment_times)[seg]
+    T0, _, b0 = posture_branches(problem.robot, QA)
+    T1, end_ik, b1 = posture_branches(problem.robot, QB)
+    cached = replay_moves(problem, QA, QB, seg, times, b0, b1, poses=(T0, T1), end_ik=end_ik)
+    plain = replay_moves(problem, QA, QB, seg, times, b0, b1)
+    assert cached.failed.any() and not cached.failed.all()
+    assert np.array_equal(cached.failed, plain.failed) and np.array_equal(cached.samples, plain.samples)
+    assert np.array_equal(cached.max_step, plain.max_step) and cached.first == plain.first
+    # the end sample is the end pose itself, not its slerp-rounded copy
+    assert np.array_equal(interpolate_poses(T0, T1, np.ones(len(T0))), T1)

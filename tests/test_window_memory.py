@@ -93,6 +93,58 @@ def test_csv_written_in_row_chunks_is_pandas_byte_for_byte(tmp_path, monkeypatch
     assert len(ours.read_text().splitlines()) == n + 1
 
 
+def test_angles_in_chunks_equal_the_whole_path(pocket, monkeypatch):
+    problem, dp = pocket
+    from nlpplan.planning import problem as problem_module
+
+    whole = problem.angle_of(dp.q)
+    for chunk in (1, 7, 100, 101):
+        monkeypatch.setattr(problem_module, "ANGLE_CHUNK", chunk)
+        assert np.array_equal(problem.angle_of(dp.q), whole), chunk
+    # the angles the plan was built on: the DP's 3° grid, to rounding
+    steps = whole / np.radians(3.0)
+    assert np.max(np.abs(steps - np.round(steps))) < 1e-6
+
+
+def test_a_task_words_no_label_and_builds_no_point_objects_until_asked(monkeypatch):
+    """A long path's task built from arrays makes no per-point Python objects (issue 30: a list
+    of labels and of CLPoint objects took ~1.3 kB a point while the task was built); the labels
+    an error reads are the same words as before, and a force model still gets every CL point."""
+    from nlpplan.tasks import arrays, milling_paths
+    from nlpplan.tasks.milling_paths import milling_task
+
+    made = {"labels": 0, "points": 0}
+    word = arrays.PointLabels.__getitem__
+    monkeypatch.setattr(arrays.PointLabels, "__getitem__",
+                        lambda self, k: made.__setitem__("labels", made["labels"] + 1) or word(self, k))
+    real_point = milling_paths.CLPoint
+
+    def counted(*args, **kwargs):
+        made["points"] += 1
+        return real_point(*args, **kwargs)
+
+    monkeypatch.setattr(milling_paths, "CLPoint", counted)
+    x = np.linspace(0.0, 0.4, 500)
+    positions = np.column_stack([0.2 + 0 * x, 2.0 + x, 1.1 + 0 * x])
+    task = milling_task(positions, [0, 0, 1.0], feed_speed=0.01, force_components=[69.1, 35.4, 18.4])
+    assert task.n_points == 500 and made == {"labels": 0, "points": 0}
+    seen = []
+    milling_task(positions, [0, 0, 1.0], feed_speed=0.01,
+                 force_components=lambda p: seen.append((p.index, p.position.copy())) or (1.0, 2.0, 3.0))
+    assert made["points"] == 500 and [k for k, _ in seen] == list(range(500))
+    assert np.array_equal(np.array([p for _, p in seen]), positions)
+    labels = arrays.PointLabels(np.array([[0.0105, -2.0, 1.1], [0.2, 0.3, 0.4]]), lines=[12, 40])
+    assert len(labels) == 2 and labels[-1] == labels[1] == "line 40 (CL point 1 at (200.000, 300.000, 400.000) mm)"
+    assert labels[0] == "line 12 (CL point 0 at (10.500, -2000.000, 1100.000) mm)" and labels[:1] == [labels[0]]
+    assert arrays.PointLabels(np.zeros((1, 3)))[0] == "CL point 0 at (0.000, 0.000, 0.000) mm"
+    with pytest.raises(IndexError):
+        labels[2]
+    bad = positions.copy()
+    bad[7] = bad[6]   # a repeated point: the error still names it by its label
+    with pytest.raises(nlpplan.ModelError, match=r"between CL point 6 at \(200\.000, 2004\.810, 1100\.000\) mm and CL point 7 at "):
+        milling_task(bad, [0, 0, 1.0], feed_speed=0.01)
+
+
 _CHILD = r"""
 import json, sys, tracemalloc
 import numpy as np

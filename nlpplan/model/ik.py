@@ -239,11 +239,32 @@ def nearest_solutions(robot, T_tcp: np.ndarray, q_ref: np.ndarray) -> tuple[np.n
     if not has_closed_form(robot):
         return _newton_track(robot, T_tcp, q_ref)
     branches, ok = closed_form_branches(robot, flange_targets(robot, T_tcp))
+    return nearest_of_branches(branches, ok, q_ref)
+
+
+def nearest_of_branches(branches: np.ndarray, ok: np.ndarray, q_ref: np.ndarray):
+    """:func:`nearest_solutions`' choice among closed-form ``branches`` (N, 8, 6) that exist
+    where ``ok`` (N, 8) (:func:`closed_form_branches` of the targets): ``(q, branch, ok)``."""
+    q_ref = np.asarray(q_ref, dtype=float).reshape(-1, 6)
     moved = nearest_twin(branches, q_ref[:, None, :])
     dist = np.where(ok, np.max(np.abs(moved - q_ref[:, None, :]), axis=2), np.inf)
     best = np.argmin(dist, axis=1)
-    rows = np.arange(n)
+    rows = np.arange(q_ref.shape[0])
     return moved[rows, best], best.astype(int), np.isfinite(dist[rows, best])
+
+
+def posture_branches(robot, Q: np.ndarray):
+    """``(T, ik, branch)`` of configurations ``Q`` (N, 6): their TCP poses (N, 4, 4), the
+    closed-form IK of those poses (``(branches (N, 8, 6), ok (N, 8))``, None without a closed
+    form) and each configuration's branch number (:func:`branch_of`) — one forward and one
+    inverse kinematics for callers that need all three (the motion check)."""
+    Q = np.asarray(Q, dtype=float).reshape(-1, 6)
+    T = tcp_poses(robot, Q) if Q.shape[0] else np.zeros((0, 4, 4))
+    if not has_closed_form(robot) or Q.shape[0] == 0:
+        return T, None, np.full(Q.shape[0], -1, dtype=int)
+    branches, ok = closed_form_branches(robot, flange_targets(robot, T))
+    _, branch, found = nearest_of_branches(branches, ok, Q)
+    return T, (branches, ok), np.where(found, branch, -1)
 
 
 def branch_of(robot, Q: np.ndarray) -> np.ndarray:

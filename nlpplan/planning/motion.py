@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..model.ik import branch_of, nearest_solutions
+from ..model.ik import branch_of, nearest_of_branches, nearest_solutions, posture_branches
 from ..model.pose_error import tcp_poses
 from .tolerance import within_bounds
 
@@ -120,13 +120,17 @@ def describe_branch_change(b0: int, b1: int) -> str:
 
 
 def interpolate_poses(T0: np.ndarray, T1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Poses (S, 4, 4) at fractions ``t`` (S,): position linear, orientation slerp, from T0 to T1."""
+    """Poses (S, 4, 4) at fractions ``t`` (S,): position linear, orientation slerp, from T0 to T1;
+    at ``t = 1`` the end pose itself (the next point's posture, not its slerp-rounded copy)."""
     R0 = T0[:, :3, :3]
     rel = Rotation.from_matrix(np.swapaxes(R0, 1, 2) @ T1[:, :3, :3]).as_rotvec()
     out = np.zeros(T0.shape)
     out[:, :3, :3] = R0 @ Rotation.from_rotvec(rel * t[:, None]).as_matrix()
     out[:, :3, 3] = (1.0 - t)[:, None] * T0[:, :3, 3] + t[:, None] * T1[:, :3, 3]
     out[:, 3, 3] = 1.0
+    end = t == 1.0
+    if end.any():
+        out[end] = T1[end]
     return out
 
 
@@ -160,30 +164,42 @@ def check_motion(problem, Q: np.ndarray) -> MotionCheck:
 def _check_motion(problem, Q: np.ndarray) -> MotionCheck:
     robot = problem.robot
     M = Q.shape[0]
-    branches = (np.concatenate([branch_of(robot, Q[a:a + CHECK_CHUNK]) for a in range(0, M, CHECK_CHUNK)]
-                               or [np.zeros(0, dtype=int)])
-                if np.all(np.isfinite(Q)) else np.full(M, -1, dtype=int))   # per posture: chunks = whole
+    all_finite = bool(np.all(np.isfinite(Q)))
     if M < 2:
-        return MotionCheck((), np.zeros(0, int), np.zeros(0), branches)
+        return MotionCheck((), np.zeros(0, int), np.zeros(0),
+                           branch_of(robot, Q) if all_finite else np.full(M, -1, dtype=int))
     checked = ~problem.task.pass_starts()[1:M] if problem.task.n_points == M else np.ones(M - 1, bool)
     failures: list[MotionFailure] = []
     finite = np.all(np.isfinite(Q[:-1]), axis=1) & np.all(np.isfinite(Q[1:]), axis=1)
     for k in np.nonzero(checked & ~finite)[0]:
         failures.append(MotionFailure(int(k), "unreachable", 0.0, "the plan has no finite posture here"))
-    seg = np.nonzero(checked & finite)[0]
-    samples = np.zeros(M - 1, dtype=int)
-    max_step = np.zeros(M - 1)
-    if seg.size == 0:
-        return MotionCheck(tuple(failures), samples, max_step, branches)
+    todo = checked & finite
     if problem.task.n_points == M:  # the planned times (variables: the shared rule at Q)
         planned = (problem.planned_segment_times(Q) if getattr(problem, "variable_times", False)
                    else problem.task.segment_times)
-        times = np.asarray(planned, dtype=float)[seg]
+        times = np.asarray(planned, dtype=float)
     else:
-        times = np.full(seg.size, np.inf)
-    for a in range(0, seg.size, CHECK_CHUNK):  # chunks of moves: memory bounded by the chunk, not the path
-        s, t = seg[a:a + CHECK_CHUNK], times[a:a + CHECK_CHUNK]
-        replay = replay_moves(problem, Q[s], Q[s + 1], s, t, branches[s], branches[s + 1])
+        times = np.full(M - 1, np.inf)
+    samples = np.zeros(M - 1, dtype=int)
+    max_step = np.zeros(M - 1)
+    branches = np.full(M, -1, dtype=int)   # −1 everywhere when some posture is not finite
+    # Chunks of points: memory bounded by the chunk, not the path. One forward and one inverse
+    # kinematics of each planned posture give its branch, the moves' end poses and the IK of
+    # their last sample (at the end pose itself).
+    for a in range(0, M - 1, CHECK_CHUNK):
+        b = min(M - 1, a + CHECK_CHUNK)                 # segments [a, b), points [a, b]
+        if all_finite:
+            T, ik, branch = posture_branches(robot, Q[a:b + 1])
+            branches[a:b + 1] = branch
+        else:
+            T, ik, branch = None, None, branches[a:b + 1]
+        s = a + np.nonzero(todo[a:b])[0]
+        if not s.size:
+            continue
+        i = s - a
+        replay = replay_moves(problem, Q[s], Q[s + 1], s, times[s], branch[i], branch[i + 1],
+                              poses=None if T is None else (T[i], T[i + 1]),
+                              end_ik=None if ik is None else (ik[0][i + 1], ik[1][i + 1]))
         samples[s] = replay.samples
         max_step[s] = replay.max_step
         for (move, check), (fraction, detail, excess, side, joint) in replay.first.items():
@@ -231,22 +247,28 @@ def screen_transitions(problem, k, QA: np.ndarray, QB: np.ndarray) -> np.ndarray
     else:
         times = np.asarray(problem.task.segment_times, dtype=float)[s]
     robot = problem.robot
-    replay = replay_moves(problem, QA[idx], QB[idx], s, times, branch_of(robot, QA[idx]),
-                          branch_of(robot, QB[idx]), details=False)
+    T0, _, b_start = posture_branches(robot, QA[idx])
+    T1, end_ik, b_end = posture_branches(robot, QB[idx])
+    replay = replay_moves(problem, QA[idx], QB[idx], s, times, b_start, b_end, details=False,
+                          poses=(T0, T1), end_ik=end_ik)
     ok[idx] = ~replay.failed
     return ok
 
 
 def replay_moves(problem, QA: np.ndarray, QB: np.ndarray, seg: np.ndarray, times: np.ndarray,
-                 b_start: np.ndarray, b_end: np.ndarray, *, details: bool = True) -> Replay:
+                 b_start: np.ndarray, b_end: np.ndarray, *, details: bool = True, poses=None,
+                 end_ik=None) -> Replay:
     """Replay the straight-line moves ``QA[i]`` → ``QB[i]`` (segment ``seg[i]``: its data and
     bounds; ``times[i]`` s, inf: untimed) as a controller runs them, every check of the module
     doc. ``b_start``/``b_end``: the closed-form branches of QA and QB (−1: unknown). With
-    ``details`` the first failure of each (move, check) is described in words."""
+    ``details`` the first failure of each (move, check) is described in words.
+
+    ``poses``: ``(T0, T1)``, the TCP poses of QA and QB if the caller has them; ``end_ik``:
+    :func:`~nlpplan.model.ik.closed_form_branches` of the end poses T1 (``(branches, ok)``),
+    which the last sample of every move (at T1 itself) then reuses — the same numbers."""
     robot = problem.robot
     n_moves = QA.shape[0]
-    T0 = tcp_poses(robot, QA)
-    T1 = tcp_poses(robot, QB)
+    T0, T1 = poses if poses is not None else (tcp_poses(robot, QA), tcp_poses(robot, QB))
     n = sample_counts(T0, T1)
     max_step = np.zeros(n_moves)
     per_sample = robot.max_joint_speed[None, :] * (np.asarray(times, dtype=float) / n)[:, None]
@@ -288,8 +310,7 @@ def replay_moves(problem, QA: np.ndarray, QB: np.ndarray, seg: np.ndarray, times
         if active.size == 0:
             break
         t = s / n[active]
-        poses = interpolate_poses(T0[active], T1[active], t)
-        q_new, b_new, ok = nearest_solutions(robot, poses, current[active])
+        q_new, b_new, ok = _sample_ik(robot, T0, T1, active, t, current[active], end_ik)
         if not ok.all():
             bad = active[~ok]
             note(bad, "unreachable", t[~ok], lambda: ["the TCP pose has no IK solution"] * bad.size)
@@ -364,6 +385,25 @@ def replay_moves(problem, QA: np.ndarray, QB: np.ndarray, seg: np.ndarray, times
     _check_arrival(current[alive], QB[alive], b_start[alive], b_end[alive],
                    lambda local, *rest, **kw: note(alive[np.asarray(local)], *rest, **kw))
     return Replay(failed, n, max_step, first)
+
+
+def _sample_ik(robot, T0, T1, active, t, q_ref, end_ik):
+    """The followed IK solutions of the moves ``active`` at fractions ``t`` from ``q_ref``: the
+    solution nearest ``q_ref`` at the interpolated pose; at ``t = 1`` (the end pose T1) from the
+    end poses' closed-form branches ``end_ik`` when the caller computed them."""
+    last = t == 1.0
+    if end_ik is None or not last.any():
+        return nearest_solutions(robot, interpolate_poses(T0[active], T1[active], t), q_ref)
+    q, branch, ok = (np.zeros((active.size, 6)), np.zeros(active.size, dtype=int),
+                     np.zeros(active.size, dtype=bool))
+    ends = active[last]
+    q[last], branch[last], ok[last] = nearest_of_branches(end_ik[0][ends], end_ik[1][ends], q_ref[last])
+    inner = ~last
+    if inner.any():
+        rows = active[inner]
+        q[inner], branch[inner], ok[inner] = nearest_solutions(
+            robot, interpolate_poses(T0[rows], T1[rows], t[inner]), q_ref[inner])
+    return q, branch, ok
 
 
 def _check_indices(problem, Qs, seg, local, fraction, note) -> None:

@@ -178,6 +178,11 @@ REPORT_COLUMNS = ("objective", "csf", "k_n", "oeo_axial", "oeo_normal", "oeo_fee
                   "axis_error")
 
 
+#: :meth:`Problem.angle_of` evaluates the tool frames of this many points at once (bounded memory:
+#: ~0.35 kB a point for the whole path at once, issue 30).
+ANGLE_CHUNK = 20000
+
+
 class CompiledProblem:
     """The CasADi functions of one problem (built once, see :meth:`Problem.compiled`).
 
@@ -575,8 +580,14 @@ class Problem:
         n = Q.shape[0]
         if not n:
             return np.zeros(0)
-        frames = np.array(comp.tool_frame.map(n, "serial")(Q.T)).reshape(3, n, 3)  # (xyz, point, col)
-        axis, ref = frames[:, :, 0].T, frames[:, :, 1].T                             # (n, 3) each
+        axis, ref = np.empty((n, 3)), np.empty((n, 3))
+        for a in range(0, n, ANGLE_CHUNK):  # chunks: the frames of one chunk exist at a time
+            b = min(n, a + ANGLE_CHUNK)
+            key = ("tool_frame_map", b - a)
+            if key not in comp._maps:
+                comp._maps[key] = comp.tool_frame.map(b - a, "serial")
+            frames = np.array(comp._maps[key](Q[a:b].T)).reshape(3, b - a, 3)  # (xyz, point, col)
+            axis[a:b], ref[a:b] = frames[:, :, 0].T, frames[:, :, 1].T
         if self.task.kind == "milling":
             sides, refs = np.asarray(self.task.sides)[:n], np.asarray(self.task.refs)[:n]
             out = _atan2(_rowwise_dot(ref, sides), _rowwise_dot(ref, refs))

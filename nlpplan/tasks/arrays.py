@@ -57,11 +57,30 @@ def _per_point(value, n: int, name: str) -> np.ndarray:
     return np.array(arr)
 
 
-def _default_labels(positions: np.ndarray) -> list[str]:
-    mm = m_to_mm(positions)
-    return [
-        f"CL point {k} at ({x:.3f}, {y:.3f}, {z:.3f}) mm" for k, (x, y, z) in enumerate(mm)
-    ]
+class PointLabels(Sequence):
+    """How error messages name each CL point ("CL point 10 at (x, y, z) mm", with ``lines``:
+    "line 12 (CL point 10 at (x, y, z) mm)"), worded only when a message asks for one: a
+    list of every label took ~0.1 kB a point while a task was built, which no valid path reads
+    (issue 30)."""
+
+    def __init__(self, positions: np.ndarray, lines=None):
+        self._positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        self._lines = None if lines is None else list(lines)
+
+    def __len__(self) -> int:
+        return self._positions.shape[0]
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        k = range(len(self))[k]  # negative indices; IndexError beyond the end
+        x, y, z = m_to_mm(self._positions[k])
+        text = f"CL point {k} at ({x:.3f}, {y:.3f}, {z:.3f}) mm"
+        return text if self._lines is None else f"line {self._lines[k]} ({text})"
+
+
+def _default_labels(positions: np.ndarray, lines=None) -> PointLabels:
+    return PointLabels(positions, lines)
 
 
 def _unit_rows(arr: np.ndarray, name: str, labels: Sequence[str]) -> np.ndarray:

@@ -172,12 +172,10 @@ class CLPath:
     def n_passes(self) -> int:
         return int(self.pass_index[-1]) + 1
 
-    def labels(self) -> list[str]:
-        """How error messages name each point ("line 12 (CL point 10 at (x, y, z) mm)")."""
-        base = _default_labels(self.positions)
-        if self.lines is None:
-            return base
-        return [f"line {line} ({text})" for line, text in zip(self.lines, base)]
+    def labels(self):
+        """How error messages name each point ("line 12 (CL point 10 at (x, y, z) mm)"): a
+        sequence that words a label when it is read."""
+        return _default_labels(self.positions, self.lines)
 
 
 @dataclass(frozen=True)

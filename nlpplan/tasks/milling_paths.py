@@ -94,15 +94,16 @@ class CLPoint:
 ForceSpec = Callable[[CLPoint], Sequence[float]]
 
 
-def _force_components(spec, points: list[CLPoint], labels: Sequence[str]) -> np.ndarray:
-    """(M, 3) signed (feed, normal, axial) components in N from None, (3,), (M, 3) or a callable."""
-    n = len(points)
+def _force_components(spec, n: int, point, labels: Sequence[str]) -> np.ndarray:
+    """(M, 3) signed (feed, normal, axial) components in N from None, (3,), (M, 3) or a callable
+    (called with ``point(k)``, the :class:`CLPoint` of point k)."""
     if spec is None:
         return np.zeros((n, 3))
     if callable(spec):
         comps = np.zeros((n, 3))
-        for k, point in enumerate(points):
-            value = np.asarray(spec(point), dtype=float)
+        for k in range(n):
+            point_k = point(k)
+            value = np.asarray(spec(point_k), dtype=float)
             if value.shape != (3,) or not np.all(np.isfinite(value)):
                 raise ModelError(
                     f"force_components callable returned {value!r} for {labels[k]}; expected "
@@ -147,7 +148,7 @@ def milling_task(positions, axes, *, feed_speed, feed_dirs=None, force_component
     if n < 1:
         raise ModelError("a milling task needs at least one CL point")
     _check_finite(p_wp, "positions")
-    labels = list(point_labels) if point_labels is not None else _default_labels(p_wp)
+    labels = point_labels if point_labels is not None else _default_labels(p_wp)
     if len(labels) != n:
         raise ModelError(f"point_labels must have {n} entries, got {len(labels)}")
     p_base = frame.to_base_points(p_wp)
@@ -182,13 +183,12 @@ def milling_task(positions, axes, *, feed_speed, feed_dirs=None, force_component
                                  "it must be finite and ≥ 0")
             data[name] = arr
             extras[name] = arr
-    points = [
-        CLPoint(k, p_base[k], a[k], f[k], s[k], float(speed[k]),
-                float(extras["ae"][k]) if "ae" in extras else None,
-                float(extras["ap"][k]) if "ap" in extras else None)
-        for k in range(n)
-    ]
-    comps = _force_components(force_components, points, labels)
+    def point(k: int) -> CLPoint:   # only a force callable reads them: none exist otherwise
+        return CLPoint(k, p_base[k], a[k], f[k], s[k], float(speed[k]),
+                       float(extras["ae"][k]) if "ae" in extras else None,
+                       float(extras["ap"][k]) if "ap" in extras else None)
+
+    comps = _force_components(force_components, n, point, labels)
     forces = comps[:, :1] * f + comps[:, 1:2] * s + comps[:, 2:3] * a
     data.update(force_feed=comps[:, 0], force_normal=comps[:, 1], force_axial=comps[:, 2])
     return TaskPoints(positions=p_base, axes=a, refs=f, forces=forces, normals=a,

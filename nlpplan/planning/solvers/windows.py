@@ -392,9 +392,10 @@ def _solve_windowed(problem, params: dict):
              "windows": [{"start": w.start, "stop": w.stop, "own_start": w.own_start, "own_stop": w.own_stop,
                           "status": r["status"], "nit": r["nit"], "seconds": r["seconds"]}
                          for w, r in zip(windows, results)]}
-    sol = finish(problem, "ipopt", Q, status=status, message=message, nit=sum(r["nit"] for r in results),
-                 nfev=sum(r["nfev"] for r in results), timings=timings, options=public, warnings=notes,
-                 extra=extra)
+    nit, nfev = sum(r["nit"] for r in results), sum(r["nfev"] for r in results)
+    del results   # the windows' joint angles (in Q now): not kept through the re-check's peak
+    sol = finish(problem, "ipopt", Q, status=status, message=message, nit=nit, nfev=nfev,
+                 timings=timings, options=public, warnings=notes, extra=extra)
     if sol.success or status not in ("optimal", "feasible"):
         return sol
     # the re-check rejects the joined plan: re-solve the joins whose neighbourhood it names
