@@ -184,7 +184,10 @@ def render(data: dict) -> str:
             gb = b["peak_rss_mb"] / 1024
             lines.append(f"* 1,000,000 points: peak **{gb:.2f} GB** (target ≤ 8 GB: {'met' if gb <= 8 else 'not met'}); "
                          f"time **{tq:.1f}×** the 100,000-point run (target ≤ 12×: {'met' if tq <= 12 else 'not met'}); "
-                         f"its CSVs complete ({b['csv_rows']:,} rows in ipopt.csv, {b['csv_bytes'] / 2**20:.0f} MB of CSV).")
+                         f"its CSVs complete ({b['csv_rows']:,} rows in ipopt.csv, {b['csv_bytes'] / 2**20:.0f} MB of CSV)"
+                         + ("." if b.get("date") == a.get("date") else
+                            f" — the 1,000,000-point row is from an earlier run ({b.get('date')}) on earlier code, "
+                            f"so this ratio mixes two runs."))
     notes = [f"{r['M']:,} points: {r['tree_peak']['note']}" for r in rows.values() if (r.get("tree_peak") or {}).get("note")]
     if data.get("source_commit"):
         notes.append(f"The children ran commit {data['source_commit']} ({data.get('note', '')}).")
@@ -228,13 +231,24 @@ def main() -> None:
     ap.add_argument("--render", metavar="JSON")
     ap.add_argument("--solve-only", type=int, nargs="*", default=[100000, 200000],
                     help="points of the paths also run as the solve alone (no report)")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the runs already in --out that this run does not repeat (each keeps its own date)")
     args = ap.parse_args()
     if args.render:
         print(render(json.loads(Path(args.render).read_text())))
         return
     data = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.processor() or platform.machine(),
             "window_points": args.window, "runs": []}
-    for M, solve_only in [(m, True) for m in args.solve_only] + [(m, False) for m in args.points]:
+    todo = [(m, True) for m in args.solve_only] + [(m, False) for m in args.points]
+    kept = []
+    if args.merge and Path(args.out).exists():
+        old = json.loads(Path(args.out).read_text())
+        repeated = {(m, "solve" if only else "command") for m, only in todo}
+        kept = [dict(r, date=r.get("date", old["date"])) for r in old["runs"] if (r["M"], r.get("kind")) not in repeated]
+        data["notes"] = [f"{r['M']:,} points ({r.get('kind')}): the row of an earlier run ({r['date']}), not repeated here."
+                         for r in kept]
+        data["runs"] = kept
+    for M, solve_only in todo:
         r = run(M, args.window, args.max_s, solve_only)
         data["runs"].append(r)
         print(json.dumps({k: r.get(k) for k in ("M", "kind", "wall_s", "peak_rss_mb", "status", "error")}), flush=True)

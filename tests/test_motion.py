@@ -387,3 +387,20 @@ def test_the_last_sample_reuses_the_end_postures_ik_with_the_same_numbers(shippe
     assert np.array_equal(cached.max_step, plain.max_step) and cached.first == plain.first
     # the end sample is the end pose itself, not its slerp-rounded copy
     assert np.array_equal(interpolate_poses(T0, T1, np.ones(len(T0))), T1)
+
+
+def test_configuration_warnings_name_each_change_where_it_happens(shipped):
+    from types import SimpleNamespace
+
+    from nlpplan.planning.solvers.common import configuration_warnings
+
+    problem, runs = shipped["milling_path"]
+    Q = runs["dp"].q.copy()
+    Q[3:, 5] += 2 * math.pi                              # q6 unwinds by a turn into point 3
+    branches = np.array([0, 0, 4, 4, -1])                 # shoulder flips into point 2; 4 unknown
+    got = configuration_warnings(problem, Q, SimpleNamespace(branches=branches))
+    turn = math.degrees(Q[3, 5] - Q[2, 5])
+    assert got == ["the plan changes configuration inside a pass, between points 1 and 2: shoulder",
+                   f"the plan turns a joint by half a revolution or more inside a pass, between points 2 and 3: "
+                   f"q6 by {turn:+.1f}°"]
+    assert configuration_warnings(problem, runs["dp"].q, SimpleNamespace(branches=np.zeros(5, int))) == []

@@ -105,16 +105,23 @@ def configuration_warnings(problem, Q: np.ndarray, motion) -> list[str]:
     """One sentence per place where the plan changes configuration (branch or a joint's turn)."""
     if Q.shape[0] < 2:
         return []
-    names = point_names(problem)
+    data = problem.task.data
+    index = data["point_index"] if "point_index" in data else None
+
+    def name(k: int) -> int:   # point_names(problem)[k], without a list of every point
+        return int(index[k]) if index is not None else k
+
     starts = problem.task.pass_starts() if problem.task.n_points == Q.shape[0] else np.zeros(len(Q), bool)
     out = []
-    b = motion.branches
-    for k in range(len(Q) - 1):
-        where = (f"at the start of pass {int(problem.task.pass_index[k + 1])} (point {names[k + 1]})"
-                 if starts[k + 1] else f"inside a pass, between points {names[k]} and {names[k + 1]}")
-        if b[k] >= 0 and b[k + 1] >= 0 and b[k] != b[k + 1]:
+    b = np.asarray(motion.branches)
+    switched = (b[:-1] >= 0) & (b[1:] >= 0) & (b[:-1] != b[1:])
+    turned = np.abs(np.diff(Q, axis=0)) >= np.pi
+    for k in np.flatnonzero(switched | turned.any(axis=1)):   # only where something changes
+        where = (f"at the start of pass {int(problem.task.pass_index[k + 1])} (point {name(k + 1)})"
+                 if starts[k + 1] else f"inside a pass, between points {name(k)} and {name(k + 1)}")
+        if switched[k]:
             out.append(f"the plan changes configuration {where}: {describe_branch_change(int(b[k]), int(b[k + 1]))}")
-        big = np.nonzero(np.abs(Q[k + 1] - Q[k]) >= np.pi)[0]
+        big = np.flatnonzero(turned[k])
         if big.size:
             joints = ", ".join(f"q{j + 1} by {np.degrees(Q[k + 1, j] - Q[k, j]):+.1f}°" for j in big)
             out.append(f"the plan turns a joint by half a revolution or more {where}: {joints}")

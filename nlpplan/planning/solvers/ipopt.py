@@ -73,12 +73,15 @@ FAST_MUMPS_OPTIONS = {"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling":
 
 def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: float,
               log_file: str | None, mu_init: float | None, hessian: str, linear_solver: str,
-              codegen: bool = True, threads: int | None = None, retry: bool = False, rows=None):
+              codegen: bool = True, threads: int | None = None, retry: bool = False, rows=None,
+              point_rows=None):
     """The IPOPT solver of the whole-path NLP, its bounds and the parameter vector.
 
     ``retry``: with :data:`RETRY_OPTIONS` (the second attempt after a failed first one).
     ``rows`` ((M−1, 6) bool, fixed segment times only): the smoothness rows the NLP holds (the
     others are left out, :func:`smoothness_rows_at_start`); None: every finite one.
+    ``point_rows`` ((M, n_ineq) bool, no cell): the per-point inequality rows (L_a, L_b, the
+    cutter axis' sense, custom bounds) the NLP holds (:func:`point_rows_at_start`); None: all.
 
     The NLP is assembled from per-point blocks (:mod:`.path_nlp`): f, g, ∇f, ∂g/∂q and the
     Hessian of the Lagrangian of one point, mapped over the M points (``threads`` at once), plus
@@ -97,6 +100,15 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
         steps = np.where(rows, steps, np.inf)
     finite = np.isfinite(steps)
     lbg, ubg = _constraint_bounds(comp, M, steps, timed)
+    keep = None
+    if point_rows is not None:
+        if comp.clearance_rows() is not None:
+            raise ModelError("build_nlp: a subset of the per-point rows needs a problem without a cell")
+        keep = np.ones((M, len(comp.g_names)), dtype=bool)
+        keep[:, comp.n_eq:] = point_rows
+        keep = np.concatenate([keep.ravel(), np.ones(lbg.size - keep.size, dtype=bool)])
+        lbg, ubg = lbg[keep], ubg[keep]
+        keep = keep[:M * len(comp.g_names)]
     opts = {"print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.constr_viol_tol": 1e-10, "ipopt.bound_relax_factor": 0.0,
             "ipopt.print_level": 0, "ipopt.linear_solver": linear_solver,
@@ -120,7 +132,8 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     A = linear_rows(M, finite if finite.size else np.zeros((0, 6), dtype=bool), rates)
     nlp, derivatives = assemble(blocks, M, A, objective_scale=objective_scale,
                                 time_weight=0.0 if timed is None else timed[1],
-                                n_times=0 if timed is None else M - 1, hessian=hessian, threads=threads)
+                                n_times=0 if timed is None else M - 1, hessian=hessian, threads=threads,
+                                keep=keep)
     serial_casadi_blas()
     solver = ca.nlpsol("posture_nlp", "ipopt", nlp, {**opts, **derivatives})
     # CasADi holds no reference to the Python callbacks that evaluate the compiled blocks
@@ -176,6 +189,15 @@ def clearance_from_start(problem, Q0: np.ndarray, lbg: np.ndarray) -> np.ndarray
     block[:, len(comp.g_names):] = np.minimum(block[:, len(comp.g_names):], start - START_SLACK_MM)
     lbg[:width * M] = block.ravel()
     return lbg
+
+
+def every_row_bounds(problem, Q0: np.ndarray):
+    """``(lbg, ubg)`` of the whole-path NLP with every row, as :func:`build_nlp` and
+    :func:`clearance_from_start` give them for the start ``Q0``."""
+    M = Q0.shape[0]
+    steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
+    lbg, ubg = _constraint_bounds(problem.compiled(), M, steps, _time_terms(problem, M))
+    return clearance_from_start(problem, Q0, lbg), ubg
 
 
 def _constraint_bounds(comp, M: int, step: np.ndarray, timed=None):
@@ -237,6 +259,59 @@ def smoothness_rows_to_add(problem, Q: np.ndarray, rows: np.ndarray):
     if not np.any(out & ~(used <= LAZY_ROWS_MARGIN * steps)):
         return None
     return out & ~(used <= LAZY_ROWS_START * steps)
+
+
+#: Per-point inequality rows (L_a, L_b, the cutter axis' sense, custom bounds) a dense path's
+#: first NLP leaves out where the warm start keeps them at least this share of the bound's scale
+#: inside (:func:`point_row_slack`), and takes a solution at which every row left out keeps
+#: :data:`LAZY_POINT_MARGIN` (then the solution answers the NLP with every row: those rows are
+#: inactive at it). Each row is an inequality with a slack in every KKT system: the 10,000-point
+#: seed path's 30,000 (L_a 1.8–2.4 against ≤ 10, L_b 0.41–0.48 against ≥ 0.05, the axis' sense
+#: 1.0 against ≥ 0) cost IPOPT 1.05 s against 0.78 s without them, the same 5 iterations and
+#: objective (median of 4 solves in one process).
+LAZY_POINT_START, LAZY_POINT_MARGIN = 0.5, 0.01
+
+
+def point_row_slack(problem, Q: np.ndarray) -> np.ndarray:
+    """(M, n_ineq): how far inside its bounds each per-point inequality row is at ``Q``, in units
+    of the bound's scale (|bound|, or 1 for a bound at 0); the nearer bound counts; negative:
+    outside; −inf: not finite."""
+    comp = problem.compiled()
+    _, g = comp.evaluate("point_check", Q, comp.parameters)
+    v = g[:, comp.n_eq:len(comp.g_names)]
+    lo, hi = comp.g_lower[comp.n_eq:], comp.g_upper[comp.n_eq:]
+    scale_lo = np.where(lo != 0.0, np.abs(lo), 1.0)
+    scale_hi = np.where(hi != 0.0, np.abs(hi), 1.0)
+    with np.errstate(invalid="ignore"):
+        below = np.where(np.isfinite(lo), (v - lo) / scale_lo, np.inf)
+        above = np.where(np.isfinite(hi), (hi - v) / scale_hi, np.inf)
+    return np.where(np.isfinite(v), np.minimum(below, above), -np.inf)
+
+
+def point_rows_at_start(problem, Q0: np.ndarray):
+    """The per-point inequality rows of the first NLP ((M, n_ineq) bool), or None: every row.
+
+    None below :data:`LAZY_ROWS_MIN_POINTS` points, with variable segment times, with a cell
+    (its clearance rows' bounds follow the start), or when the warm start keeps no row
+    :data:`LAZY_POINT_START` inside; otherwise the rows it keeps nearer their bounds."""
+    M = Q0.shape[0]
+    comp = problem.compiled()
+    if (M < LAZY_ROWS_MIN_POINTS or _time_terms(problem, M) is not None or comp.clearance_rows() is not None
+            or len(comp.g_names) == comp.n_eq):
+        return None
+    kept = ~(point_row_slack(problem, Q0) >= LAZY_POINT_START)
+    return None if kept.all() else kept
+
+
+def point_rows_to_add(problem, Q: np.ndarray, point_rows: np.ndarray):
+    """Per-point rows left out of the NLP that ``Q`` (its solution) needs: None when every row
+    left out keeps :data:`LAZY_POINT_MARGIN` inside (``Q`` answers the whole NLP), else the rows
+    left out that ``Q`` keeps less than :data:`LAZY_POINT_START` inside."""
+    slack = point_row_slack(problem, Q)
+    out = ~point_rows
+    if not np.any(out & ~(slack >= LAZY_POINT_MARGIN)):
+        return None
+    return out & ~(slack >= LAZY_POINT_START)
 
 
 def initial_segment_times(problem, Q0) -> np.ndarray:
@@ -358,16 +433,19 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
         # is checked only, which is set-up ("build")
         clock.lap("build" if warm_solution is not None or initial_q is not None else "warm_start")
         rows = smoothness_rows_at_start(problem, Q0)
+        point_rows = point_rows_at_start(problem, Q0)
 
-        def build(rows, retry=False):
+        def build(rows, point_rows, retry=False):
+            lazy = rows is not None or point_rows is not None
             solver, lbx, ubx, lbg, ubg, p = build_nlp(
-                problem, M, max_iter=max_iter if rows is None else min(max_iter, LAZY_ROWS_MAX_ITER), tol=tol, objective_scale=objective_scale, log_file=log_file,
+                problem, M, max_iter=min(max_iter, LAZY_ROWS_MAX_ITER) if lazy else max_iter, tol=tol,
+                objective_scale=objective_scale, log_file=log_file,
                 mu_init=mu_init, hessian=hessian, linear_solver=linear_solver, codegen=codegen, threads=threads,
-                retry=retry, rows=rows)
+                retry=retry, rows=rows, point_rows=point_rows)
             lbx, ubx = hold_wrist_bounds(problem, Q0, lbx, ubx)
             return solver, lbx, ubx, clearance_from_start(problem, Q0, lbg), ubg, p
 
-        solver, lbx, ubx, lbg, ubg, p = build(rows)
+        solver, lbx, ubx, lbg, ubg, p = build(rows, point_rows)
     except BaseException:
         cancel_point_blocks(problem.compiled())  # nobody will collect that compile
         raise
@@ -377,25 +455,32 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
 
     x, stats = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
     extra_iterations = 0
-    # Smoothness rows left out (dense paths): rows the solution needs are added and the NLP is
-    # solved again from the same start; a failed run, or rows still missing after the rounds:
-    # every row. The first run counted below is the one with the rows it keeps.
+    # Smoothness or per-point rows left out (dense paths): rows the solution needs are added and
+    # the NLP is solved again from the same start; a failed run, or rows still missing after the
+    # rounds: every row. The first run counted below is the one with the rows it keeps.
     for round_ in range(LAZY_ROWS_ROUNDS + 1):
-        if rows is None:
+        if rows is None and point_rows is None:
             break
         ok = _status(stats) in ("optimal", "feasible")
-        more = smoothness_rows_to_add(problem, x[:6 * M].reshape(M, 6), rows) if ok else rows
-        if more is None:
+        Qx = x[:6 * M].reshape(M, 6)
+        more = None if rows is None or not ok else smoothness_rows_to_add(problem, Qx, rows)
+        more_points = None if point_rows is None or not ok else point_rows_to_add(problem, Qx, point_rows)
+        if ok and more is None and more_points is None:
             break
         extra_iterations += _iterations(stats, max_iter) or 0
-        rows = rows | more if ok and round_ < LAZY_ROWS_ROUNDS and np.any(more & ~rows) else None
-        solver, lbx, ubx, lbg, ubg, p = build(rows)
+        last = not ok or round_ == LAZY_ROWS_ROUNDS
+        if more is not None or not ok:
+            rows = None if last or rows is None or not np.any(more & ~rows) else rows | more
+        if more_points is not None or not ok:
+            point_rows = (None if last or point_rows is None or not np.any(more_points & ~point_rows)
+                          else point_rows | more_points)
+        solver, lbx, ubx, lbg, ubg, p = build(rows, point_rows)
         x, stats = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
     first_count = _iterations(stats, max_iter)
     first_status = stats.get("return_status", "unknown")
     retried = False
     if _status(stats) not in ("optimal", "feasible", "infeasible"):  # a second attempt (RETRY_OPTIONS)
-        solver, *_ = build(rows, retry=True)
+        solver, *_ = build(rows, point_rows, retry=True)
         x_retry, st = _run(solver, start_vector(Q0), lbx, ubx, lbg, ubg, p)
         extra_iterations += _iterations(st, max_iter) or 0
         retried = True
@@ -406,15 +491,15 @@ def solve_ipopt(problem, *, warm_start: str = "dp", gamma_step_deg: float = 1.0,
     for _ in range(INTERIOR_ROUNDS):
         if _status(stats) not in ("optimal", "feasible"):
             break
-        tightened = tighten_between_points(problem, Q, lbg, ubg, lbx, ubx)
+        lazy = rows is not None or point_rows is not None
+        # the bounds of every row (tighten_between_points indexes the per-point rows point by point)
+        every = every_row_bounds(problem, Q0) if lazy else (lbg, ubg)
+        tightened = tighten_between_points(problem, Q, every[0], every[1], lbx, ubx)
         if tightened is None:
             break
-        if rows is not None:  # the re-solves hold every smoothness row, as without rows left out
-            n_point = lbg.size - int(rows.sum())
-            rows = None
-            solver, _, _, lbg_all, ubg_all, p = build(None)
-            tightened = (np.concatenate([tightened[0][:n_point], lbg_all[n_point:]]),
-                         np.concatenate([tightened[1][:n_point], ubg_all[n_point:]]), tightened[2], tightened[3])
+        if lazy:  # the re-solves hold every row, as without rows left out
+            rows = point_rows = None
+            solver, _, _, _, _, p = build(None, None)
         lbg, ubg, lbx, ubx = tightened
         tries = []
         for start in (Q, Q0):  # from the last answer and from the warm start: the better one

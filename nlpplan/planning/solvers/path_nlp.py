@@ -345,14 +345,23 @@ def _stacked(top: ca.Sparsity, top_nonzeros: ca.MX, bottom: ca.DM) -> ca.MX:
 
 
 def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, time_weight: float = 0.0,
-             n_times: int = 0, hessian: str = "exact", threads: int | None = None):
-    """``(nlp dict, nlpsol derivative options)`` of the whole path from the per-point blocks."""
+             n_times: int = 0, hessian: str = "exact", threads: int | None = None, keep=None):
+    """``(nlp dict, nlpsol derivative options)`` of the whole path from the per-point blocks.
+
+    ``keep`` ((n_g·M,) bool, point after point): the per-point rows the NLP holds (the blocks
+    still compute every row; the others are left out of g, its Jacobian, and get a zero
+    multiplier in the Hessian); None: every row."""
     threads = resolve_threads(threads)
     fn = blocks.functions
     n_g, n_p = blocks.n_g, blocks.n_p
     nx = 6 * M + n_times
+    kept = None if keep is None else np.flatnonzero(np.asarray(keep, dtype=bool)).tolist()
+    n_rows = n_g * M if kept is None else len(kept)
     x, p = ca.MX.sym("x", nx), ca.MX.sym("p", n_p * M)
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g * M + A.size1())
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_rows + A.size1())
+
+    def held(values):   # the rows the NLP holds, of the blocks' n_g·M
+        return values if kept is None else values[kept]
     s = float(objective_scale)
     dt = x[6 * M:] if n_times else None
 
@@ -362,7 +371,7 @@ def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, t
 
     q = x[:6 * M]
     f = objective(_point_map(blocks, "pt_f", M, threads)(q, p)[0])
-    g_points = _point_map(blocks, "pt_g", M, threads)(q, p)[0]
+    g_points = held(_point_map(blocks, "pt_g", M, threads)(q, p)[0])
     A_mx = ca.MX(A)
     g = ca.vertcat(g_points, ca.mtimes(A_mx, x)) if A.size1() else g_points
     nlp = {"x": x, "p": p, "f": f, "g": g}
@@ -374,7 +383,11 @@ def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, t
     grad_f = ca.Function("nlp_grad_f", [x, p], [objective(f_points), grad_x], ["x", "p"], ["f", "grad_f_x"])
 
     G2, J = _point_map(blocks, "pt_jac_g", M, threads)(q, p)
+    G2 = held(G2)
     block_diagonal = _block_diagonal(fn["pt_jac_g"].sparsity_out(1), M, n_g * M, nx)
+    if kept is not None:   # the held rows' pattern and, through the mapping, their nonzeros
+        block_diagonal, mapping = block_diagonal.sub(kept, list(range(nx)))
+        J = J[list(mapping)]
     if A.size1():
         J_full = _stacked(block_diagonal, J, A)
         G2 = ca.vertcat(G2, ca.mtimes(A_mx, x))
@@ -383,8 +396,12 @@ def assemble(blocks: PointBlocks, M: int, A: ca.DM, *, objective_scale: float, t
     jac_g = ca.Function("nlp_jac_g", [x, p], [G2, J_full], ["x", "p"], ["g", "jac_g_x"])
     options = {"grad_f": grad_f, "jac_g": jac_g}
     if hessian == "exact":
+        lam_points = lam_g[:n_rows]
+        if kept is not None:   # rows left out: multiplier 0
+            spread = ca.DM(ca.Sparsity.triplet(n_g * M, n_rows, kept, list(range(n_rows))), 1.0)
+            lam_points = ca.mtimes(spread, lam_points)
         H = _point_map(blocks, "pt_hess", M, threads, shared=(False, False, True))(q, p, s * lam_f,
-                                                                                 lam_g[:n_g * M])[0]
+                                                                                 lam_points)[0]
         hess_block = fn["pt_hess"].sparsity_out(0)
         H_full = ca.MX(_block_diagonal(hess_block, M, nx, nx), H)
         options["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H_full],
