@@ -353,6 +353,7 @@ def _solve_windowed(problem, params: dict):
     clock.lap("warm_start" if warm_text in ("dp", "greedy") else "build")
     meter = WindowProgress(windows)
     progress.update(meter.text(), 0, len(windows))
+    problem.compiled()   # the whole path's compiled functions and parameters, which every window shares
     runner = _runner or serial_runner
     results = runner(problem, windows, Q0, options, meter)
     Q = np.empty_like(Q0)
