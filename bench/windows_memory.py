@@ -28,10 +28,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 from windows_million import problem_text  # noqa: E402  (the same generated path)
 
+#: The child: ``python -c CHILD PROBLEM.toml [CHUNK]`` (CHUNK: the whole-path steps' chunk size,
+#: default the library's); prints one JSON line. tests/test_window_memory.py runs it too.
 CHILD = r"""
 import json, resource, sys, time, tracemalloc
 import nlpplan
+from nlpplan.planning import motion, verify
 from nlpplan.planning.solvers import solve, windows
+if len(sys.argv) > 2:
+    windows.INTERPOLATE_CHUNK = verify.CHECK_CHUNK = motion.CHECK_CHUNK = int(sys.argv[2])
 work, ends = {}, {}
 def phase(name):
     real = getattr(windows, name)
@@ -45,6 +50,7 @@ def phase(name):
         return out
     setattr(windows, name, run)
 for name in ("global_start", "interpolate_knots_chunked", "serial_runner", "finish"):
+    # the warm start (the DP on the knots, then interpolated on every point), the windows, the joined plan's re-check
     phase(name)
 tracemalloc.start()
 t = time.perf_counter()

@@ -22,6 +22,9 @@ from nlpplan.planning.solvers import windows as wm
 from nlpplan.planning.solvers.ipopt import interpolate_knots
 from nlpplan.tasks.points import TaskPoints
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # `bench` is a package of the checkout
+from bench.windows_memory import CHILD  # noqa: E402  (the child that traces each phase's working memory)
+
 ROOT = Path(__file__).resolve().parent.parent
 POCKET = ROOT / "problems" / "milling_pocket_corners.toml"
 
@@ -145,34 +148,6 @@ def test_a_task_words_no_label_and_builds_no_point_objects_until_asked(monkeypat
         milling_task(bad, [0, 0, 1.0], feed_speed=0.01)
 
 
-_CHILD = r"""
-import json, sys, tracemalloc
-import numpy as np
-import nlpplan
-from nlpplan.planning import motion, verify
-from nlpplan.planning.solvers import solve, windows
-chunk = int(sys.argv[2])
-windows.INTERPOLATE_CHUNK = verify.CHECK_CHUNK = motion.CHECK_CHUNK = chunk
-work = {}
-def phase(name):   # the phase's working memory: its heap peak above what it started and ended with
-    real = getattr(windows, name)
-    def run(*a, **k):
-        start = tracemalloc.get_traced_memory()[0]
-        tracemalloc.reset_peak()
-        out = real(*a, **k)
-        end, peak = tracemalloc.get_traced_memory()
-        work[name] = max(work.get(name, 0), peak - max(start, end))
-        return out
-    setattr(windows, name, run)
-for name in ("global_start", "interpolate_knots_chunked", "serial_runner", "finish"):
-    # the warm start (the DP on the knots, then interpolated on every point), the windows, the joined plan's re-check
-    phase(name)
-problem = nlpplan.load_problem(sys.argv[1])
-tracemalloc.start()
-sol = solve(problem, "ipopt")
-print(json.dumps({"points": problem.n_points, "windows": len(sol.extra["windows"]), "success": bool(sol.success),
-                  "work": work}))
-"""
 
 
 def _windowed_solve_memory(tmp_path, M: int, chunk: int) -> dict:
@@ -182,7 +157,7 @@ def _windowed_solve_memory(tmp_path, M: int, chunk: int) -> dict:
     path = tmp_path / f"path_{M}.toml"
     path.write_text(text)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(chunk)], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-c", CHILD, str(path), str(chunk)], capture_output=True, text=True,
                          env=env, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -197,8 +172,8 @@ def test_working_memory_of_a_windowed_solve_does_not_grow_with_the_path(tmp_path
     small = _windowed_solve_memory(tmp_path, 2000, 1000)
     large = _windowed_solve_memory(tmp_path, 8000, 1000)
     assert small["success"] and large["success"] and large["windows"] > small["windows"] >= 7
-    for name, w in small["work"].items():
-        assert large["work"][name] < 1.1 * w + 2 ** 19, (name, small["work"], large["work"])
+    for name, w in small["work_bytes"].items():
+        assert large["work_bytes"][name] < 1.1 * w + 2 ** 19, (name, small["work_bytes"], large["work_bytes"])
     whole = _windowed_solve_memory(tmp_path, 8000, 10 ** 9)
     for name in ("interpolate_knots_chunked", "finish"):
-        assert whole["work"][name] > large["work"][name] + 3 * 2 ** 20, (name, large["work"], whole["work"])
+        assert whole["work_bytes"][name] > large["work_bytes"][name] + 3 * 2 ** 20, (name, large["work_bytes"], whole["work_bytes"])

@@ -270,10 +270,9 @@ def posture_branches(robot, Q: np.ndarray):
 def branch_of(robot, Q: np.ndarray) -> np.ndarray:
     """(N,) closed-form branch number of each configuration ``Q`` (N, 6); −1 without a closed form."""
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
-    if not has_closed_form(robot) or Q.shape[0] == 0:
+    if not has_closed_form(robot) or Q.shape[0] == 0:   # no poses needed
         return np.full(Q.shape[0], -1, dtype=int)
-    _, branch, ok = nearest_solutions(robot, tcp_poses(robot, Q), Q)
-    return np.where(ok, branch, -1)
+    return posture_branches(robot, Q)[2]
 
 
 def _newton_track(robot, T_tcp, q_ref, iterations: int = 30, tol: float = 1e-10):

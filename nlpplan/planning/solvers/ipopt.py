@@ -92,14 +92,8 @@ def build_nlp(problem, M: int, *, max_iter: int, tol: float, objective_scale: fl
     from .path_nlp import assemble, linear_rows, point_blocks
 
     comp = problem.compiled()
-    steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
-    timed = _time_terms(problem, M)
-    if rows is not None:
-        if timed is not None:
-            raise ModelError("build_nlp: a subset of the smoothness rows needs fixed segment times")
-        steps = np.where(rows, steps, np.inf)
+    steps, timed, lbg, ubg = _row_bounds(problem, M, rows)
     finite = np.isfinite(steps)
-    lbg, ubg = _constraint_bounds(comp, M, steps, timed)
     keep = None
     if point_rows is not None:
         if comp.clearance_rows() is not None:
@@ -191,12 +185,24 @@ def clearance_from_start(problem, Q0: np.ndarray, lbg: np.ndarray) -> np.ndarray
     return lbg
 
 
+def _row_bounds(problem, M: int, rows=None):
+    """``(steps, timed, lbg, ubg)`` of the whole-path NLP holding the smoothness ``rows``
+    (None: every finite one): the per-segment step bounds ((M−1, 6), inf where no row), the
+    time terms (:func:`_time_terms`) and the bounds of every per-point and linear row."""
+    steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
+    timed = _time_terms(problem, M)
+    if rows is not None:
+        if timed is not None:
+            raise ModelError("build_nlp: a subset of the smoothness rows needs fixed segment times")
+        steps = np.where(rows, steps, np.inf)
+    lbg, ubg = _constraint_bounds(problem.compiled(), M, steps, timed)
+    return steps, timed, lbg, ubg
+
+
 def every_row_bounds(problem, Q0: np.ndarray):
     """``(lbg, ubg)`` of the whole-path NLP with every row, as :func:`build_nlp` and
     :func:`clearance_from_start` give them for the start ``Q0``."""
-    M = Q0.shape[0]
-    steps = transition_bounds(problem)[:, :6] if M > 1 else np.zeros((0, 6))
-    lbg, ubg = _constraint_bounds(problem.compiled(), M, steps, _time_terms(problem, M))
+    _, _, lbg, ubg = _row_bounds(problem, Q0.shape[0])
     return clearance_from_start(problem, Q0, lbg), ubg
 
 
