@@ -182,6 +182,17 @@ def _same_solution(a, b):
     assert a.fun == b.fun and a.status == b.status
 
 
+def test_the_independent_child_runs_beside_long_paths_only_where_its_memory_fits():
+    fits = outcome_module.independent_fits
+    per = outcome_module.INDEPENDENT_BYTES_PER_POINT
+    share = outcome_module.INDEPENDENT_MEMORY_SHARE
+    assert fits(outcome_module.BESIDE_MAX_POINTS, available=0)      # short paths: always beside
+    M = 1_000_000
+    assert fits(M, available=int(M * per / share))                   # 5 GB of 10 GB available
+    assert not fits(M, available=int(M * per / share) - 1)
+    assert not fits(M, available=8 * 2 ** 30)                        # an 8 GB machine: after the methods
+
+
 def test_the_independent_parts_are_the_serial_outcomes_parts():
     problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     assert outcome_module.independent_applies(problem, ["ipopt"])

@@ -77,6 +77,33 @@ def test_recheck_in_chunks_equals_the_whole_path(pocket, monkeypatch):
     assert fun0 == pytest.approx(float(np.sum(t0["objective"])), rel=1e-14)
 
 
+@pytest.mark.parametrize("name", ["milling_pocket_corners.toml", "bonnet_raster.toml"])
+def test_parameter_rows_built_alone_equal_the_whole_matrix_and_the_recheck_needs_no_whole_matrix(name, monkeypatch):
+    """Rows [a, b) of the compiled parameters built from the task alone (cutting-force columns,
+    a polishing task's precession, the point index) equal those rows of the whole matrix; the
+    re-check with the matrix released builds only its chunks' rows and gives the same result."""
+    problem = nlpplan.load_problem(ROOT / "problems" / name)
+    comp = problem.compiled()
+    whole = problem.parameter_matrix()
+    M = problem.n_points
+    assert whole.shape[0] == M and np.array_equal(comp.parameters, whole)
+    for a, b in ((0, M), (0, 1), (M - 1, M), (M // 3, M // 3 + 7), (5, 5)):
+        comp.release_parameters()
+        got = comp.parameter_rows(a, b)
+        assert comp._parameters is None and np.array_equal(got, whole[a:b]), (a, b)
+        assert np.array_equal(problem.parameter_matrix(a, b), whole[a:b])
+    Q = solve(problem, "dp", gamma_step_deg=5.0).q
+    comp.parameters   # built
+    v0, f0, fun0, t0 = verify.check(problem, Q)
+    comp.release_parameters()
+    monkeypatch.setattr(verify, "CHECK_CHUNK", max(2, M // 3))
+    monkeypatch.setattr(motion_module, "CHECK_CHUNK", max(2, M // 3))
+    v, f, fun, t = verify.check(problem, Q, motion=motion_module._check_motion(problem, Q))
+    assert comp._parameters is None   # neither the re-check nor the motion replay built the whole matrix
+    assert v == v0 and f == f0 and fun == fun0
+    pd.testing.assert_frame_equal(t, t0, check_exact=True)
+
+
 def test_csv_written_in_row_chunks_is_pandas_byte_for_byte(tmp_path, monkeypatch):
     from nlpplan.files.report import tables
 

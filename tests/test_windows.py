@@ -157,15 +157,49 @@ def test_a_broken_join_is_re_solved_with_both_ends_fixed(pocket):
 
     # in the pipeline: a window that comes back jumping at its join gets repaired
     def spoiling_runner(problem, windows, Q0, opts, on_done):
-        out = wm.serial_runner(problem, windows, Q0, opts, on_done)
-        out[1]["q"] = out[1]["q"].copy()
-        out[1]["q"][windows[1].own_start - windows[1].start, 3] += 0.5
-        return out
+        def spoil(i, result):
+            if i == 1:
+                result["q"] = result["q"].copy()
+                result["q"][windows[1].own_start - windows[1].start, 3] += 0.5
+            on_done(i, result)
+        return wm.serial_runner(problem, windows, Q0, opts, spoil)
 
     with wm.running_windows(spoiling_runner):
         win = solve(problem, "ipopt", warm_solution=dp, window_points=90, window_overlap=10)
     assert win.extra["repaired_joins"] == [CORNER_JOIN] and win.success
     assert _within_smoothness(problem, win.q)
+    assert np.max(np.abs(win.q - whole.q)) < 1e-6
+
+
+def test_each_window_is_freed_when_solved_and_keeps_no_joint_angles(pocket, monkeypatch):
+    """A window problem and its compiled view refer to each other: without the explicit release
+    only the cyclic collector would free them (late: windows piled up by the dozen on long
+    paths). With the collector off, every window problem is gone once its window is solved, and
+    the runner's results no longer hold the windows' joint angles (the joined plan took them)."""
+    import gc
+    import weakref
+
+    problem, dp, whole = pocket
+    made, kept = [], []
+    real_window = wm.window_problem
+    monkeypatch.setattr(wm, "window_problem", lambda *a: made.append(weakref.ref(real_window(*a))) or made[-1]())
+
+    def keeping_runner(problem, windows, Q0, opts, on_done):
+        out = wm.serial_runner(problem, windows, Q0, opts, on_done)
+        kept.extend(out)
+        return out
+
+    gc.collect()
+    gc.disable()
+    try:
+        with wm.running_windows(keeping_runner):
+            win = solve(problem, "ipopt", warm_solution=dp, window_points=60, window_overlap=10)
+        alive = [r for r in made if r() is not None]
+    finally:
+        gc.enable()
+    assert win.success and len(made) >= 3 and alive == []
+    assert len(kept) == len(win.extra["windows"]) and all("q" not in r for r in kept)
+    assert "warm_start_q" not in win.extra
     assert np.max(np.abs(win.q - whole.q)) < 1e-6
 
 

@@ -35,6 +35,7 @@ passes the robot may reconfigure with a joint move.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import weakref
 from dataclasses import dataclass
@@ -143,7 +144,15 @@ def sample_counts(T0: np.ndarray, T1: np.ndarray) -> np.ndarray:
     return np.clip(n, MIN_SAMPLES, MAX_SAMPLES).astype(int)
 
 
-_LAST: list = [None, b"", None]  # the last check: (problem weakref, Q bytes, result)
+_LAST: list = [None, b"", None]  # the last check: (problem weakref, digest of Q, result)
+
+
+def _digest(Q: np.ndarray) -> bytes:
+    """A 128-bit digest of Q's shape and values: the cache's key without a copy of the plan
+    (``Q.tobytes()`` kept ~48 bytes a point alive beside it)."""
+    h = hashlib.blake2b(repr(Q.shape).encode(), digest_size=16)
+    h.update(memoryview(np.ascontiguousarray(Q)).cast("B"))
+    return h.digest()
 
 
 def check_motion(problem, Q: np.ndarray) -> MotionCheck:
@@ -154,10 +163,11 @@ def check_motion(problem, Q: np.ndarray) -> MotionCheck:
     """
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
     ref, key, result = _LAST
-    if ref is not None and ref() is problem and key == Q.tobytes():
+    digest = _digest(Q)
+    if ref is not None and ref() is problem and key == digest:
         return result
     result = _check_motion(problem, Q)
-    _LAST[:] = [weakref.ref(problem), Q.tobytes(), result]
+    _LAST[:] = [weakref.ref(problem), digest, result]
     return result
 
 
@@ -409,8 +419,12 @@ def _sample_ik(robot, T0, T1, active, t, q_ref, end_ik):
 def _check_indices(problem, Qs, seg, local, fraction, note) -> None:
     """L_a, L_b and the custom posture constraints at every sample (data of the segment's start)."""
     comp = problem.compiled()
-    rows = seg[local] if comp.parameters.shape[0] > int(seg.max()) else np.zeros(len(local), dtype=np.intp)
-    _, h = comp.evaluate("point_screen", Qs, comp.parameters, rows=rows)
+    at = seg[local]
+    if problem.task.n_points > int(seg.max()):   # the rows of the segments' span only (chunks of a long path)
+        lo, hi = int(at.min()), int(at.max()) + 1
+        _, h = comp.evaluate("point_screen", Qs, comp.parameter_rows(lo, hi), rows=at - lo)
+    else:
+        _, h = comp.evaluate("point_screen", Qs, comp.parameters, rows=np.zeros(len(local), dtype=np.intp))
     for j, name in enumerate(comp.h_names):
         lo_b, hi_b = comp.h_lower[j], comp.h_upper[j]
         col = h[:, j]

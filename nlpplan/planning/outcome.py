@@ -266,18 +266,39 @@ def plan_independent(problem) -> Independent:
     return Independent(reference, law, cells, timings)
 
 
-#: Longer paths plan their independent parts after the methods, not beside them: the child's
-#: conventional ladder and time law would add their memory to the methods' (a million-point
-#: windowed solve is sized to the memory at hand).
+#: Longer paths compute their plans' time laws one at a time, not two side by side (each law's
+#: memory: ~2.3 kB a point).
 BESIDE_MAX_POINTS = 200_000
+#: What the child of :func:`plan_independent` takes of its own per CL point (bytes): the
+#: conventional reference's screen and plan, then its time law (4.7 kB a point measured at
+#: 100,000 points: 171 MB loaded, 637 MB at the child's peak; docs/windows.md).
+INDEPENDENT_BYTES_PER_POINT = 5_000
+#: Share of the memory available at the start that the child may take beside the methods.
+INDEPENDENT_MEMORY_SHARE = 0.5
+
+
+def independent_fits(n_points: int, available: int | None = None) -> bool:
+    """True when the child of :func:`plan_independent` fits beside the methods: always up to
+    :data:`BESIDE_MAX_POINTS` points; beyond, when its estimated memory
+    (:data:`INDEPENDENT_BYTES_PER_POINT` a point) is at most :data:`INDEPENDENT_MEMORY_SHARE` of
+    ``available`` bytes (default: what the system has available now). A windowed solve's own
+    memory does not grow with the window count, so on a machine with room the million-point
+    command plans its report beside the solve; with less, after it (the same values)."""
+    if n_points <= BESIDE_MAX_POINTS:
+        return True
+    from .solvers.window_size import available_memory
+
+    room = available_memory() if available is None else int(available)
+    return n_points * INDEPENDENT_BYTES_PER_POINT <= INDEPENDENT_MEMORY_SHARE * room
 
 
 def independent_applies(problem, methods) -> bool:
     """True when :func:`plan_independent` computes what the outcome of ``methods`` would, and is
-    worth a child of its own: a path or raster of 2 to :data:`BESIDE_MAX_POINTS` points, no
-    ``conventional`` run of its own, and no method that brings a ladder to share (DP, greedy)."""
-    return problem.kind in ("path", "raster") and 2 <= problem.n_points <= BESIDE_MAX_POINTS \
-        and not {"conventional", "dp", "greedy"} & set(methods)
+    worth a child of its own: a path or raster of 2 or more points whose child fits the memory
+    (:func:`independent_fits`), no ``conventional`` run of its own, and no method that brings
+    a ladder to share (DP, greedy)."""
+    return problem.kind in ("path", "raster") and 2 <= problem.n_points \
+        and not {"conventional", "dp", "greedy"} & set(methods) and independent_fits(problem.n_points)
 
 
 def start_independent(problem, methods):

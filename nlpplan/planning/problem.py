@@ -298,8 +298,32 @@ class CompiledProblem:
         self.point_check = ca.Function("point_check", [q, p], [report, g], ["q", "p"], ["r", "g"])
         self.tool_frame = ca.Function("tool_frame", [q], [ca.horzcat(tool_axis, tool_ref, position)],
                                       ["q"], ["axis_ref_pos"])
-        self.parameters = problem.parameter_matrix()  # (M, PARAM_SIZE)
+        self._parameters = None   # (M, PARAM_SIZE): built when first read
         self._maps: dict = {}
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """Every point's parameters, (M, PARAM_SIZE) (:meth:`Problem.parameter_matrix`), built
+        when first read and kept until :meth:`release_parameters`."""
+        if self._parameters is None:
+            self._parameters = self.problem.parameter_matrix()
+        return self._parameters
+
+    @parameters.setter
+    def parameters(self, value: np.ndarray) -> None:
+        self._parameters = value
+
+    def parameter_rows(self, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` of :attr:`parameters`; only those rows are built when the
+        whole matrix is not (a long path's re-check, chunk by chunk)."""
+        if self._parameters is not None:
+            return self._parameters[start:stop]
+        return self.problem.parameter_matrix(start, stop)
+
+    def release_parameters(self) -> None:
+        """Drop the whole path's parameter matrix (a copy of task columns, 184 bytes a point);
+        :attr:`parameters` builds it again when next read."""
+        self._parameters = None
 
     def clearance_rows(self):
         """IPOPT's per-point clearance rows (:class:`nlpplan.cell.sdf.ClearanceRows`: the link
@@ -547,17 +571,22 @@ class Problem:
             object.__setattr__(self, "_compiled", CompiledProblem(self))
         return self._compiled
 
-    def parameter_matrix(self) -> np.ndarray:
+    def parameter_matrix(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """The compiled functions' parameters of points ``[start, stop)`` (default: every
+        point), (n, PARAM_SIZE): position, axis, ref, side, normal, force, cutting-force
+        components, precession, point index."""
         task = self.task
-        m = task.n_points
+        s = slice(start, task.n_points if stop is None else stop)
+        m = len(range(task.n_points)[s])
         fc = np.zeros((m, 3))
         for i, key in enumerate(("force_feed", "force_normal", "force_axial")):
             if key in task.data:
-                fc[:, i] = task.data[key]
-        rho = self.precession if self.precession is not None else np.zeros(m)
-        index = task.data["point_index"] if "point_index" in task.data else np.arange(m, dtype=float)
-        return np.column_stack([task.positions, task.axes, task.refs, task.sides, task.normals,
-                                task.forces, fc, rho, index])
+                fc[:, i] = task.data[key][s]
+        rho = (np.array([d.precession for d in task.dwell_points[s]], dtype=float).reshape(m)
+               if task.kind == "polishing" else np.zeros(m))
+        index = task.data["point_index"][s] if "point_index" in task.data else np.arange(m, dtype=float) + s.start
+        return np.column_stack([task.positions[s], task.axes[s], task.refs[s], task.sides[s], task.normals[s],
+                                task.forces[s], fc, rho, index])
 
     def target_frames(self, point_indices, angles, spin=0.0) -> np.ndarray:
         """Base←TCP targets (len(points), G, 4, 4) for redundant angles ``angles`` rad.

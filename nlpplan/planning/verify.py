@@ -40,7 +40,6 @@ def check(problem, Q: np.ndarray, motion=None) -> tuple[dict, bool, float, pd.Da
     """
     comp = problem.compiled()
     Q = np.asarray(Q, dtype=float).reshape(-1, 6)
-    P = comp.parameters
     M = Q.shape[0]
     values = np.empty((M, 6 + len(REPORT_COLUMNS)))   # the table: q1..q6, then the report columns
     values[:, :6] = Q
@@ -52,7 +51,7 @@ def check(problem, Q: np.ndarray, motion=None) -> tuple[dict, bool, float, pd.Da
     spin_err = 0.0
     for a in range(0, M, CHECK_CHUNK):  # chunks of points: the constraint values never exist for the whole path
         b = min(M, a + CHECK_CHUNK)
-        report, g = comp.evaluate("point_check", Q[a:b], P[a:b])
+        report, g = comp.evaluate("point_check", Q[a:b], comp.parameter_rows(a, b))
         values[a:b, 6:] = report
         g_finite &= bool(np.all(np.isfinite(g)))
         for j in range(comp.n_eq, n_g):  # equalities are reported below in SI (position, axis)

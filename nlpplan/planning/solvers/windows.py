@@ -159,6 +159,13 @@ def window_problem(problem, start: int, stop: int):
     return sub
 
 
+def release_window(sub) -> None:
+    """Free a window problem now: it and its compiled view refer to each other, a cycle that
+    only Python's cyclic collector would free — late, so windows (their parameters and task
+    slices, ~0.7 MB each at 2000 points) piled up by the dozen while the windows ran."""
+    object.__setattr__(sub, "_compiled", None)
+
+
 def window_options(params: dict) -> dict:
     """The options of one window's :func:`solve_ipopt` call (plain data: picklable)."""
     out = {k: v for k, v in params.items() if k not in _OWN}
@@ -172,7 +179,10 @@ def solve_window(problem, start: int, stop: int, q0, options: dict) -> dict:
 
     t0 = time.perf_counter()
     sub = window_problem(problem, start, stop)
-    sol = solve_ipopt(sub, initial_q=np.asarray(q0, dtype=float), window_points=0, **options)
+    try:
+        sol = solve_ipopt(sub, initial_q=np.asarray(q0, dtype=float), window_points=0, **options)
+    finally:
+        release_window(sub)
     status = sol.status if sol.status != "check_failed" else "feasible"  # IPOPT converged; the
     return {"start": start, "stop": stop, "q": np.asarray(sol.q), "status": status,  # joined plan is re-checked
             "window_check": bool(sol.success), "message": sol.message, "nit": int(sol.nit),
@@ -181,7 +191,11 @@ def solve_window(problem, start: int, stop: int, q0, options: dict) -> dict:
 
 
 def serial_runner(problem, windows, Q0, options, on_done) -> list[dict]:
-    """Every window in this process, in path order."""
+    """Every window in this process, in path order.
+
+    A runner hands each window's result to ``on_done(index, result)`` as it arrives and returns
+    the results in path order; ``on_done`` takes the joint angles out (``result.pop("q")``),
+    so that the windows' angles do not pile up beside the joined plan."""
     results = []
     for i, w in enumerate(windows):
         results.append(solve_window(problem, w.start, w.stop, Q0[w.start:w.stop], options))
@@ -313,22 +327,25 @@ def repair_join(problem, Q: np.ndarray, a: int, b: int, options: dict):
     from .ipopt import _run, _status, build_nlp, clearance_from_start, hold_wrist_bounds, initial_segment_times
 
     sub = window_problem(problem, a, b)
-    M = b - a
-    names = ("max_iter", "tol", "objective_scale", "mu_init", "hessian", "linear_solver", "codegen", "threads")
-    solver, lbx, ubx, lbg, ubg, p = build_nlp(sub, M, log_file=None, **{n: options[n] for n in names if n in options})
-    Qs = Q[a:b].copy()
-    lbx, ubx = hold_wrist_bounds(sub, Qs, lbx, ubx)
-    lbg = clearance_from_start(sub, Qs, lbg)
-    lbx, ubx = lbx.copy(), ubx.copy()
-    for k in (0, M - 1):
-        lbx[6 * k:6 * k + 6] = ubx[6 * k:6 * k + 6] = Qs[k]
-    x0 = Qs.ravel() if lbx.size == 6 * M else np.concatenate([Qs.ravel(), initial_segment_times(sub, Qs)])
-    x, stats = _run(solver, np.clip(x0, lbx, ubx), lbx, ubx, lbg, ubg, p)
-    if _status(stats) not in ("optimal", "feasible"):
-        return Q, False
-    out = Q.copy()
-    out[a + 1:b - 1] = np.clip(x[:6 * M].reshape(M, 6), lbx[:6 * M].reshape(M, 6), ubx[:6 * M].reshape(M, 6))[1:-1]
-    return out, True
+    try:
+        M = b - a
+        names = ("max_iter", "tol", "objective_scale", "mu_init", "hessian", "linear_solver", "codegen", "threads")
+        solver, lbx, ubx, lbg, ubg, p = build_nlp(sub, M, log_file=None, **{n: options[n] for n in names if n in options})
+        Qs = Q[a:b].copy()
+        lbx, ubx = hold_wrist_bounds(sub, Qs, lbx, ubx)
+        lbg = clearance_from_start(sub, Qs, lbg)
+        lbx, ubx = lbx.copy(), ubx.copy()
+        for k in (0, M - 1):
+            lbx[6 * k:6 * k + 6] = ubx[6 * k:6 * k + 6] = Qs[k]
+        x0 = Qs.ravel() if lbx.size == 6 * M else np.concatenate([Qs.ravel(), initial_segment_times(sub, Qs)])
+        x, stats = _run(solver, np.clip(x0, lbx, ubx), lbx, ubx, lbg, ubg, p)
+        if _status(stats) not in ("optimal", "feasible"):
+            return Q, False
+        out = Q.copy()
+        out[a + 1:b - 1] = np.clip(x[:6 * M].reshape(M, 6), lbx[:6 * M].reshape(M, 6), ubx[:6 * M].reshape(M, 6))[1:-1]
+        return out, True
+    finally:
+        release_window(sub)
 
 
 def solve_windowed(problem, params: dict):
@@ -353,12 +370,19 @@ def _solve_windowed(problem, params: dict):
     clock.lap("warm_start" if warm_text in ("dp", "greedy") else "build")
     meter = WindowProgress(windows)
     progress.update(meter.text(), 0, len(windows))
-    problem.compiled()   # the whole path's compiled functions and parameters, which every window shares
-    runner = _runner or serial_runner
-    results = runner(problem, windows, Q0, options, meter)
+    # every window shares the whole path's compiled functions and builds its own parameter rows:
+    # the whole path's matrix (built for the warm start's knots) is not kept through the windows
+    # and the re-check (which builds its rows chunk by chunk)
+    problem.compiled().release_parameters()
     Q = np.empty_like(Q0)
-    for w, r in zip(windows, results):
-        Q[w.own_start:w.own_stop] = r["q"][w.own_start - w.start:w.own_stop - w.start]
+
+    def take(i: int, result: dict) -> None:   # a window's own points join the plan as it arrives:
+        w = windows[i]                         # its q is not kept (~50 bytes a point otherwise)
+        Q[w.own_start:w.own_stop] = result.pop("q")[w.own_start - w.start:w.own_stop - w.start]
+        meter(i, result)
+
+    runner = _runner or serial_runner
+    results = runner(problem, windows, Q0, options, take)
     clock.lap("solve")
     cuts = natural_cuts(problem)
     joins = [w.own_start for w in windows[1:] if not cuts[w.own_start - 1]]  # not at a natural cut
@@ -389,7 +413,8 @@ def _solve_windowed(problem, params: dict):
         message += f"; {len(repaired)} join(s) re-solved with both ends fixed (at points {repaired[:5]})"
     public = {k: v for k, v in params.items() if k not in ("initial_q", "warm_solution", "problem", "ladder")}
     public["warm_start"] = warm_text
-    extra = {"warm_start_fun": warm_fun, "warm_start_q": Q0, "joins": joins, "repaired_joins": repaired,
+    del Q0   # the warm start of every point is not kept (a windowed path is long: 48 bytes a point)
+    extra = {"warm_start_fun": warm_fun, "joins": joins, "repaired_joins": repaired,
              "windows": [{"start": w.start, "stop": w.stop, "own_start": w.own_start, "own_stop": w.own_stop,
                           "status": r["status"], "nit": r["nit"], "seconds": r["seconds"]}
                          for w, r in zip(windows, results)]}
