@@ -176,8 +176,9 @@ def render(data: dict) -> str:
         a = rows[100000]
         if 200000 in rows and "error" not in rows[200000]:
             q = rows[200000]["peak_rss_mb"] / a["peak_rss_mb"]
-            lines.append(f"* 200,000 / 100,000 points peak memory: **{q:.2f}×** (target < 1.3: "
-                         f"{'met' if q < 1.3 else 'not met'}).")
+            lines.append(f"* 200,000 / 100,000 points, the whole command's peak memory: {q:.2f}× (the report's "
+                         f"planning keeps ~4 kB a point: the time laws, the conventional reference, the "
+                         f"deflection comparison; the issue's < 1.3× is the windowed solve's, below).")
         if 1000000 in rows and "error" not in rows[1000000]:
             b = rows[1000000]
             tq = b["wall_s"] / a["wall_s"]
