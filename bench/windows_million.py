@@ -145,6 +145,19 @@ def run(M: int, window: int, max_s: float, solve_only: bool = False) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def source_commit() -> dict:
+    """``{"source_commit", "note"}``: the checkout's commit, and whether nlpplan/ differed from it."""
+    def git(*a):
+        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True, text=True).stdout.strip()
+    head = git("rev-parse", "--short", "HEAD")
+    if not head:
+        return {}
+    dirty = bool(git("status", "--porcelain", "--", "nlpplan"))
+    return {"source_commit": head + ("+changes" if dirty else ""),
+            "note": "nlpplan/ had uncommitted changes at the start" if dirty
+            else "nlpplan/ as committed at the start of the run"}
+
+
 def render(data: dict) -> str:
     rows = {r["M"]: r for r in data["runs"] if r.get("kind", "command") == "command"}
     solves = {r["M"]: r for r in data["runs"] if r.get("kind") == "solve"}
@@ -239,7 +252,7 @@ def main() -> None:
         print(render(json.loads(Path(args.render).read_text())))
         return
     data = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.processor() or platform.machine(),
-            "window_points": args.window, "runs": []}
+            "window_points": args.window, "runs": [], **source_commit()}
     todo = [(m, True) for m in args.solve_only] + [(m, False) for m in args.points]
     kept = []
     if args.merge and Path(args.out).exists():
