@@ -311,7 +311,7 @@ def solve(problem_file: str, method: str | None, out_dir: str | None, quiet: boo
         log = Path(scratch) / "ipopt.log"
         # the report's parts that wait for no method run beside the methods, on a second core
         # and each method's time law starts as soon as that method is done
-        beside = start_independent(problem, methods)
+        beside = start_independent(problem, methods, cluster=workers is not None or bool(scheduler))
         laws: dict = {}
         try:
             with _windows_on_cluster(problem, workers, scheduler, say):

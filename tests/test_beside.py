@@ -193,6 +193,20 @@ def test_the_independent_child_runs_beside_long_paths_only_where_its_memory_fits
     assert not fits(M, available=8 * 2 ** 30)                        # an 8 GB machine: after the methods
 
 
+def test_independent_applies_asks_the_memory_and_keeps_long_paths_with_a_cluster_after(monkeypatch):
+    from types import SimpleNamespace
+
+    from nlpplan.planning.solvers import window_size
+
+    long_path = SimpleNamespace(kind="path", n_points=1_000_000)
+    monkeypatch.setattr(window_size, "available_memory", lambda: 2 ** 40)
+    assert outcome_module.independent_applies(long_path, ["ipopt"])
+    assert not outcome_module.independent_applies(long_path, ["ipopt"], cluster=True)   # local workers load it too
+    assert outcome_module.independent_applies(SimpleNamespace(kind="path", n_points=1000), ["ipopt"], cluster=True)
+    monkeypatch.setattr(window_size, "available_memory", lambda: 2 ** 30)
+    assert not outcome_module.independent_applies(long_path, ["ipopt"])
+
+
 def test_the_independent_parts_are_the_serial_outcomes_parts():
     problem = nlpplan.load_problem(PROBLEMS / "milling_path.toml")
     assert outcome_module.independent_applies(problem, ["ipopt"])

@@ -235,6 +235,29 @@ def test_a_smooth_move_passes(kuka):
     assert motion.ok and motion.samples[0] >= 2
 
 
+def test_the_motion_cache_answers_the_same_plan_only(kuka):
+    """check_motion remembers its last result keyed on a digest of Q: the same values (another
+    array, or a non-contiguous view) get the remembered result; a changed value, a changed
+    shape or another problem object replays."""
+    from nlpplan.planning import motion as motion_module
+
+    qa = np.radians([10, -60, 80, 20, 40, 30])
+    qb = np.radians([12, -58, 78, 25, 38, 40])
+    prob = _two_point_problem(kuka, [qa, qb])
+    Q = np.array([qa, qb])
+    first = check_motion(prob, Q)
+    assert check_motion(prob, Q.copy()) is first
+    assert check_motion(prob, np.asfortranarray(Q)) is first       # same values, other memory layout
+    moved = Q.copy()
+    moved[1, 5] += 1e-3
+    assert check_motion(prob, moved) is not first
+    assert check_motion(prob, Q) is not first                       # the cache holds one plan: replayed
+    assert motion_module._digest(Q) != motion_module._digest(Q.reshape(6, 2))
+    assert motion_module._digest(np.zeros((0, 6))) != motion_module._digest(np.zeros((0, 3)))
+    again = check_motion(prob, Q)
+    assert check_motion(_two_point_problem(kuka, [qa, qb]), Q) is not again   # another problem object
+
+
 def _twin_ladder(order_flips: bool):
     """Two nodes per point that are exact ±2π twins on q6 with exactly the same cost."""
     q = np.radians([10, -60, 80, 20, 40, 30])

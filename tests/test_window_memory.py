@@ -83,9 +83,16 @@ def test_parameter_rows_built_alone_equal_the_whole_matrix_and_the_recheck_needs
     a polishing task's precession, the point index) equal those rows of the whole matrix; the
     re-check with the matrix released builds only its chunks' rows and gives the same result."""
     problem = nlpplan.load_problem(ROOT / "problems" / name)
+    task = problem.task
+    if task.dwell_points:   # a precession that changes from point to point: the rows must follow it
+        dwell = tuple(replace(d, precession=d.precession * (0.5 + k / len(task.dwell_points)))
+                      for k, d in enumerate(task.dwell_points))
+        problem = replace(problem, task=replace(task, dwell_points=dwell))
+        assert len(set(problem.precession)) == problem.n_points
     comp = problem.compiled()
     whole = problem.parameter_matrix()
     M = problem.n_points
+    assert np.array_equal(problem.parameter_matrix(-3), whole[-3:]) and np.array_equal(problem.parameter_matrix(2, -2), whole[2:-2])
     assert whole.shape[0] == M and np.array_equal(comp.parameters, whole)
     for a, b in ((0, M), (0, 1), (M - 1, M), (M // 3, M // 3 + 7), (5, 5)):
         comp.release_parameters()

@@ -202,6 +202,14 @@ def test_each_window_is_freed_when_solved_and_keeps_no_joint_angles(pocket, monk
     assert "warm_start_q" not in win.extra
     assert np.max(np.abs(win.q - whole.q)) < 1e-6
 
+    # a runner that never calls on_done still gives the plan; one that also drops q is an error
+    with wm.running_windows(lambda p, ws, Q0, o, on_done: wm.serial_runner(p, ws, Q0, o, lambda i, r: None)):
+        quiet = solve(problem, "ipopt", warm_solution=dp, window_points=60, window_overlap=10)
+    assert np.array_equal(quiet.q, win.q)
+    with wm.running_windows(lambda p, ws, Q0, o, on_done: wm.serial_runner(p, ws, Q0, o, lambda i, r: r.pop("q"))):
+        with pytest.raises(RuntimeError, match="returned no joint angles for window 0"):
+            solve(problem, "ipopt", warm_solution=dp, window_points=60, window_overlap=10)
+
 
 def test_progress_counts_windows_points_per_second_and_time_left(pocket, monkeypatch):
     ws = [wm.Window(0, 100, 0, 100), wm.Window(100, 300, 100, 300)]

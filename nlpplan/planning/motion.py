@@ -151,7 +151,8 @@ def _digest(Q: np.ndarray) -> bytes:
     """A 128-bit digest of Q's shape and values: the cache's key without a copy of the plan
     (``Q.tobytes()`` kept ~48 bytes a point alive beside it)."""
     h = hashlib.blake2b(repr(Q.shape).encode(), digest_size=16)
-    h.update(memoryview(np.ascontiguousarray(Q)).cast("B"))
+    if Q.size:
+        h.update(memoryview(np.ascontiguousarray(Q)).cast("B"))
     return h.digest()
 
 
@@ -424,7 +425,7 @@ def _check_indices(problem, Qs, seg, local, fraction, note) -> None:
         lo, hi = int(at.min()), int(at.max()) + 1
         _, h = comp.evaluate("point_screen", Qs, comp.parameter_rows(lo, hi), rows=at - lo)
     else:
-        _, h = comp.evaluate("point_screen", Qs, comp.parameters, rows=np.zeros(len(local), dtype=np.intp))
+        _, h = comp.evaluate("point_screen", Qs, comp.parameter_rows(0, 1), rows=np.zeros(len(local), dtype=np.intp))
     for j, name in enumerate(comp.h_names):
         lo_b, hi_b = comp.h_lower[j], comp.h_upper[j]
         col = h[:, j]

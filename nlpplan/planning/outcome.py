@@ -271,8 +271,8 @@ def plan_independent(problem) -> Independent:
 BESIDE_MAX_POINTS = 200_000
 #: What the child of :func:`plan_independent` takes of its own per CL point (bytes): the
 #: conventional reference's screen and plan, then its time law (4.7 kB a point measured at
-#: 100,000 points: 171 MB loaded, 637 MB at the child's peak; docs/windows.md).
-INDEPENDENT_BYTES_PER_POINT = 5_000
+#: 100,000 points: 171 MB loaded, 637 MB at the child's peak; docs/windows.md), with a margin.
+INDEPENDENT_BYTES_PER_POINT = 6_000
 #: Share of the memory available at the start that the child may take beside the methods.
 INDEPENDENT_MEMORY_SHARE = 0.5
 
@@ -292,21 +292,24 @@ def independent_fits(n_points: int, available: int | None = None) -> bool:
     return n_points * INDEPENDENT_BYTES_PER_POINT <= INDEPENDENT_MEMORY_SHARE * room
 
 
-def independent_applies(problem, methods) -> bool:
+def independent_applies(problem, methods, cluster: bool = False) -> bool:
     """True when :func:`plan_independent` computes what the outcome of ``methods`` would, and is
     worth a child of its own: a path or raster of 2 or more points whose child fits the memory
     (:func:`independent_fits`), no ``conventional`` run of its own, and no method that brings
-    a ladder to share (DP, greedy)."""
+    a ladder to share (DP, greedy). With a Dask ``cluster`` for the windows (whose local workers
+    each load the whole problem), only up to :data:`BESIDE_MAX_POINTS` points."""
+    if cluster and problem.n_points > BESIDE_MAX_POINTS:
+        return False
     return problem.kind in ("path", "raster") and 2 <= problem.n_points \
         and not {"conventional", "dp", "greedy"} & set(methods) and independent_fits(problem.n_points)
 
 
-def start_independent(problem, methods):
+def start_independent(problem, methods, cluster: bool = False):
     """:func:`plan_independent` started beside the caller (a :class:`nlpplan.beside.Beside`;
     ``.result()`` collects it), or None when it does not apply (:func:`independent_applies`)."""
     from ..beside import start
 
-    if not independent_applies(problem, methods):
+    if not independent_applies(problem, methods, cluster):
         return None
     return start(plan_independent, problem)
 

@@ -576,7 +576,7 @@ class Problem:
         point), (n, PARAM_SIZE): position, axis, ref, side, normal, force, cutting-force
         components, precession, point index."""
         task = self.task
-        s = slice(start, task.n_points if stop is None else stop)
+        s = slice(*slice(start, stop).indices(task.n_points))   # as whole[start:stop] would cut
         m = len(range(task.n_points)[s])
         fc = np.zeros((m, 3))
         for i, key in enumerate(("force_feed", "force_normal", "force_axial")):

@@ -371,18 +371,26 @@ def _solve_windowed(problem, params: dict):
     meter = WindowProgress(windows)
     progress.update(meter.text(), 0, len(windows))
     # every window shares the whole path's compiled functions and builds its own parameter rows:
-    # the whole path's matrix (built for the warm start's knots) is not kept through the windows
-    # and the re-check (which builds its rows chunk by chunk)
+    # the whole path's matrix (if the warm start built it) is not kept through the windows and
+    # the re-check (which builds its rows chunk by chunk)
     problem.compiled().release_parameters()
-    Q = np.empty_like(Q0)
+    Q = np.full_like(Q0, np.nan)
+    taken = np.zeros(len(windows), dtype=bool)
 
     def take(i: int, result: dict) -> None:   # a window's own points join the plan as it arrives:
         w = windows[i]                         # its q is not kept (~50 bytes a point otherwise)
         Q[w.own_start:w.own_stop] = result.pop("q")[w.own_start - w.start:w.own_stop - w.start]
+        taken[i] = True
         meter(i, result)
 
     runner = _runner or serial_runner
     results = runner(problem, windows, Q0, options, take)
+    for i, r in enumerate(results):   # a runner that did not hand a window to on_done
+        if not taken[i] and "q" in r:
+            take(i, r)
+    if not taken.all():
+        raise RuntimeError(f"window runner {runner!r} returned no joint angles for window "
+                           f"{int(np.argmin(taken))} of {len(windows)}")
     clock.lap("solve")
     cuts = natural_cuts(problem)
     joins = [w.own_start for w in windows[1:] if not cuts[w.own_start - 1]]  # not at a natural cut
