@@ -131,12 +131,7 @@ def moved_problem(problem, offset):
     settings = dict(problem.settings)
     moved = replace(problem, task=moved_task(problem.task, offset, origin), settings=settings,
                     workpiece=_moved_workpiece(problem.workpiece, offset, origin))
-    comp = problem.compiled()
-    shared = object.__new__(type(comp))
-    shared.__dict__.update(comp.__dict__)  # same functions, runners and caches
-    shared.problem = moved
-    shared.parameters = moved.parameter_matrix()
-    object.__setattr__(moved, "_compiled", shared)
+    problem.compiled().view_for(moved)   # same functions, runners and caches
     return moved
 
 

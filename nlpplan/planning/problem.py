@@ -301,6 +301,21 @@ class CompiledProblem:
         self._parameters = None   # (M, PARAM_SIZE): built when first read
         self._maps: dict = {}
 
+    def view_for(self, problem: "Problem") -> "CompiledProblem":
+        """These compiled functions for ``problem`` — the same points' structure (a window of
+        this problem's path, its workpiece moved): the same functions, runners and caches
+        (``_maps`` is the same dict), ``problem``'s own parameters (built when first read).
+        ``problem.compiled()`` returns the view from then on. The view and ``problem`` refer to
+        each other: a caller that makes many frees each when done
+        (:func:`nlpplan.planning.solvers.windows.release_window`), or only Python's cyclic
+        collector would, late."""
+        view = object.__new__(type(self))
+        view.__dict__.update(self.__dict__)
+        view.problem = problem
+        view._parameters = None
+        object.__setattr__(problem, "_compiled", view)
+        return view
+
     @property
     def parameters(self) -> np.ndarray:
         """Every point's parameters, (M, PARAM_SIZE) (:meth:`Problem.parameter_matrix`), built

@@ -150,12 +150,7 @@ def window_problem(problem, start: int, stop: int):
                           tuple(task.dwell_points[s]) if task.dwell_points else (),
                           pass_index=np.unique(task.pass_index[s], return_inverse=True)[1])
     sub = replace(problem, task=sub_task, name=f"{problem.name}[{start}:{stop}]")
-    comp = problem.compiled()
-    shared = object.__new__(type(comp))
-    shared.__dict__.update(comp.__dict__)   # same functions; _maps is the same dict: blocks, runners
-    shared.problem = sub
-    shared.parameters = sub.parameter_matrix()
-    object.__setattr__(sub, "_compiled", shared)
+    problem.compiled().view_for(sub)   # the same functions, blocks and runners
     return sub
 
 
